@@ -1,0 +1,6 @@
+file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+if(BENCH_SOURCES)
+  add_executable(llmaterial_bench ${BENCH_SOURCES})
+  target_link_libraries(llmaterial_bench PRIVATE llmaterial_dsp benchmark::benchmark)
+  target_compile_options(llmaterial_bench PRIVATE -O3)
+endif()

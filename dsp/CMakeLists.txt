@@ -1,0 +1,17 @@
+# llmaterial_dsp: pure signal processing and physics. Eigen + FFTW only; no files, sockets or
+# environment are read here: callers hand in bytes and get values back.
+add_library(llmaterial_dsp
+  src/radar_config.cpp
+  src/geometry.cpp
+  src/capture_codec.cpp
+  src/frame_processor.cpp
+  src/cfar.cpp
+  src/beamforming.cpp
+  src/physical_optics.cpp
+  src/fresnel.cpp
+  src/em_estimation.cpp
+  src/simulator.cpp
+)
+target_include_directories(llmaterial_dsp PUBLIC include)
+target_link_libraries(llmaterial_dsp PUBLIC Eigen3::Eigen tl::expected PRIVATE PkgConfig::FFTW3F Threads::Threads)
+target_compile_options(llmaterial_dsp PRIVATE -O3)

@@ -1,0 +1,22 @@
+# One gtest binary per module; ctest labels: unit (fast), integration, browser.
+include(GoogleTest)
+
+file(GLOB DSP_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/dsp/*.cpp)
+add_executable(dsp_unit_tests ${DSP_UNIT_SOURCES})
+target_link_libraries(dsp_unit_tests PRIVATE llmaterial_dsp GTest::gtest GTest::gtest_main)
+target_compile_definitions(dsp_unit_tests PRIVATE
+  LLMATERIAL_SHARED_DIR="${LLMATERIAL_SHARED_DIR}"
+  LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(dsp_unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+
+file(GLOB INTEGRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/integration/*.cpp)
+if(INTEGRATION_SOURCES)
+  add_executable(integration_tests ${INTEGRATION_SOURCES})
+  target_link_libraries(integration_tests PRIVATE llmaterial_server llmaterial_dsp GTest::gtest GTest::gtest_main)
+  target_compile_definitions(integration_tests PRIVATE
+    LLMATERIAL_SHARED_DIR="${LLMATERIAL_SHARED_DIR}"
+    LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+    LLMATERIAL_CLI="$<TARGET_FILE:llmaterial>")
+  add_dependencies(integration_tests llmaterial)
+  gtest_discover_tests(integration_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+endif()
