@@ -1,0 +1,31 @@
+#pragma once
+/// Reading the user's files: radar .cfg text and captures (a DCA1000 `_Raw_0.bin` is joined with
+/// its `_Raw_1.bin, _Raw_2.bin, …` siblings into one stream, formats.md §2.1).
+#include <cstddef>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <tl/expected.hpp>
+
+namespace llmaterial::server {
+
+/// A capture stream and the files it came from.
+struct capture_bytes {
+  std::vector<std::byte> bytes;
+  std::vector<std::filesystem::path> files;  ///< in stream order
+};
+
+/// Reads a whole text file. Errors: "cannot read FILE: reason".
+tl::expected<std::string, std::string> read_text_file(const std::filesystem::path& path,
+                                                      std::size_t max_bytes = 1 << 20);
+
+/// Reads a capture; `X_Raw_0.bin` pulls in `X_Raw_1.bin`, … while they exist.
+/// Errors: missing/unreadable file, a directory, an empty file (says which).
+tl::expected<capture_bytes, std::string> read_capture_files(const std::filesystem::path& path);
+
+/// Writes bytes atomically (temporary file + rename), so a crash never leaves half a file.
+tl::expected<void, std::string> write_file_atomic(const std::filesystem::path& path, const void* data,
+                                                  std::size_t size);
+
+}  // namespace llmaterial::server
