@@ -1,6 +1,7 @@
 #pragma once
 /// DCA1000 capture decoding and encoding (formats.md §2). Works on bytes in memory; reading
-/// files (and joining _Raw_0.bin, _Raw_1.bin, ...) is the caller's job.
+/// files (and joining _Raw_0.bin, _Raw_1.bin, ...) is the caller's job. Every function here is
+/// stateless and safe to call from several threads at once.
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -33,6 +34,12 @@ struct capture_layout {
 capture_layout default_layout(const radar_config& cfg);
 /// "raw/i-first/2-lane/blocks" style description.
 std::string to_string(const capture_layout& layout);
+
+/// Checks that `cfg` can be decoded in `layout` (complex samples, no HSI header, 2 or 4 lanes,
+/// 3 RX only interleaved, N a multiple of the lane count for raw per-RX blocks) without touching
+/// any bytes. Errors: invalid_capture naming the cfg line to change; invalid_argument for a lane
+/// count other than 2 or 4.
+result<void> validate_layout(const radar_config& cfg, const capture_layout& layout);
 
 /// What the decoder found besides the samples.
 struct decode_report {
@@ -82,8 +89,11 @@ result<decoded_capture> decode_capture(std::span<const std::byte> bytes, const r
 result<std::size_t> decode_frame(std::span<const std::byte> frame_bytes, const radar_config& cfg,
                                  const capture_layout& layout, std::span<cfloat> out);
 
-/// Inverse of decode_capture (header-less): rounds each component to int16, saturating at the
-/// rails; `clipped` (optional) receives the number of saturated components.
+/// Inverse of decode_capture (header-less): rounds each component to the nearest int16,
+/// saturating at the rails (NaN is written as 0); `clipped` (optional) receives the number of
+/// components written at a rail (-32768 or 32767), the same count decode_capture reports.
+/// Returns an empty vector when the cube's dimensions or the layout do not fit `cfg` (check with
+/// validate_layout).
 std::vector<std::byte> encode_capture(const radar_cube& cube, const radar_config& cfg,
                                       const capture_layout& layout, std::size_t* clipped = nullptr);
 
@@ -91,7 +101,8 @@ std::vector<std::byte> encode_capture(const radar_cube& cube, const radar_config
 struct layout_hypothesis {
   capture_layout layout;
   double image_rejection_db = 0;  ///< energy in positive over negative beat frequencies
-  double score = 0;               ///< higher is better
+  double peakiness_db = 0;        ///< mean strongest-bin over median-bin power of the spectra
+  double score = 0;               ///< image_rejection_db + peakiness_db; higher is better
 };
 
 /// Result of `--layout auto`: every hypothesis, best first, and how clearly the best one wins.
@@ -104,7 +115,10 @@ struct layout_detection {
 };
 
 /// Runs the self-check over {raw, delaned} × {I first, Q first} × {blocks, interleaved on 2 or
-/// 4 lanes} on up to the first few frames. Errors as decode_capture when nothing decodes.
+/// 4 lanes} on up to the first 4 frames; hypotheses that decode to the same sample order (e.g.
+/// de-laned interleaved on 2 or 4 lanes) are listed once, those that cannot describe the chirp
+/// size are left out. Score = image rejection + mean peak-to-median ratio of the range spectra
+/// (dB). Errors as decode_capture when nothing decodes.
 result<layout_detection> detect_layout(std::span<const std::byte> bytes, const radar_config& cfg);
 
 }  // namespace llmaterial::dsp
