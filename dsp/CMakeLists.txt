@@ -7,6 +7,7 @@ add_library(llmaterial_dsp
   src/frame_processor.cpp
   src/cfar.cpp
   src/beamforming.cpp
+  src/target_detector.cpp
   src/physical_optics.cpp
   src/fresnel.cpp
   src/em_estimation.cpp

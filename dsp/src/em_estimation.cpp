@@ -242,8 +242,7 @@ result<em_result> estimate_em(const target_stats& t, const calibration* cal, con
     // between the two ranges (near-field bodies do not have a range-independent RCS).
     double corr = 1.0;
     if (geometry && opt.pec_model) {
-      corr = opt.pec_model(*geometry, r.range_m, r.angle_deg, d.wavelength_m) /
-             opt.pec_model(*geometry, t.range_m, t.angle_deg, d.wavelength_m);
+      corr = opt.pec_model(*geometry, r.range_m, r.angle_deg) / opt.pec_model(*geometry, t.range_m, t.angle_deg);
     } else if (std::fabs(r.range_m - t.range_m) > 0.05 * t.range_m) {
       out.notes.push_back("reference stood at " + num(r.range_m, 3) + " m, target at " + num(t.range_m, 3) +
                           " m: without a geometry hint the range correction assumes a range-independent RCS");
@@ -258,7 +257,7 @@ result<em_result> estimate_em(const target_stats& t, const calibration* cal, con
     fl.normalization = normalization_mode::geometry;
     if (!opt.pec_model) return fail(error_kind::internal, "geometry normalisation needs a σ_PEC model");
     if (have_k) {
-      const double pec = opt.pec_model(*geometry, t.range_m, t.angle_deg, d.wavelength_m);
+      const double pec = opt.pec_model(*geometry, t.range_m, t.angle_deg);
       if (!(pec > 0.0) || !std::isfinite(pec)) {
         return fail(error_kind::internal, "σ_PEC model returned " + num(pec) + " for the hinted geometry");
       }

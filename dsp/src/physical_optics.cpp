@@ -450,4 +450,45 @@ double effective_rcs_m2(const body& b, const material& mat, double wavelength_m)
   return range * range * range * range * std::norm(e);
 }
 
+std::vector<channel_elements> array_channels(const radar_config& cfg) {
+  const double d = cfg.antenna.spacing_m;
+  auto pos = [d](const std::array<double, 2>& xz) { return vec3{xz[0] * d, 0.0, xz[1] * d}; };
+  std::vector<channel_elements> out;
+  out.reserve(cfg.channels.size());
+  for (const auto& ch : cfg.channels) {
+    channel_elements e;
+    for (int t = 0; t < 3; ++t)
+      if (ch.tx_mask & (1 << t)) e.tx_m.push_back(pos(cfg.antenna.tx_xz[static_cast<std::size_t>(t)]));
+    e.rx_m = pos(cfg.antenna.rx_xz[static_cast<std::size_t>(std::clamp(ch.rx, 0, 3))]);
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
+double effective_rcs_m2(const body& b, const material& mat, double wavelength_m,
+                        std::span<const channel_elements> channels) {
+  if (channels.empty()) return effective_rcs_m2(b, mat, wavelength_m);
+  const double range = front_range_m(b);
+  if (!(range > 0) || !(wavelength_m > 0)) return 0.0;
+  const auto facets = tessellate(b, wavelength_m / 4);
+  // Identical (TX set, RX) pairs recur when a config repeats a TX in several slots: cache them.
+  std::vector<std::pair<const channel_elements*, double>> seen;
+  double sum = 0;
+  for (const auto& ch : channels) {
+    double p = -1;
+    for (const auto& [prev, power] : seen) {
+      if (prev->tx_m == ch.tx_m && prev->rx_m == ch.rx_m) p = power;
+    }
+    if (p < 0) {
+      cdouble e = 0;
+      for (const auto& tx : ch.tx_m) e += scattered_field(facets, mat, tx, ch.rx_m, wavelength_m);
+      const double n = static_cast<double>(std::max<std::size_t>(1, ch.tx_m.size()));
+      p = std::norm(e) / (n * n);
+      seen.emplace_back(&ch, p);
+    }
+    sum += p;
+  }
+  return range * range * range * range * sum / static_cast<double>(channels.size());
+}
+
 }  // namespace llmaterial::dsp

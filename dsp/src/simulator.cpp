@@ -376,7 +376,7 @@ body moved(const body& b, double displacement_m) {
 }  // namespace
 
 object_truth compute_truth(const scene_object& obj, double wavelength_m, double f_lo_hz, double f_hi_hz,
-                           double system_gain) {
+                           double system_gain, std::span<const channel_elements> channels) {
   object_truth t;
   t.name = obj.name;
   t.material = obj.material_name;
@@ -390,13 +390,13 @@ object_truth compute_truth(const scene_object& obj, double wavelength_m, double 
   const bool flat = obj.shape.shape.shape == shape_kind::plate || obj.shape.shape.shape == shape_kind::box;
   t.incidence_deg = flat ? std::fabs(t.angle_deg - obj.shape.yaw_deg) : 0.0;
   t.velocity_mps = obj.velocity_mps;
-  t.sigma_pec_m2 = effective_rcs_m2(obj.shape, material::pec(), wavelength_m);
-  t.rcs_m2 = obj.mat.model == material_model::pec ? t.sigma_pec_m2 : effective_rcs_m2(obj.shape, obj.mat, wavelength_m);
+  t.sigma_pec_m2 = effective_rcs_m2(obj.shape, material::pec(), wavelength_m, channels);
+  t.rcs_m2 = obj.mat.model == material_model::pec ? t.sigma_pec_m2 : effective_rcs_m2(obj.shape, obj.mat, wavelength_m, channels);
   constexpr int band_points = 5;
   double band = 0;
   for (int i = 0; i < band_points; ++i) {
     const double f = f_lo_hz + (f_hi_hz - f_lo_hz) * i / (band_points - 1);
-    band += effective_rcs_m2(obj.shape, obj.mat, c0 / f);
+    band += effective_rcs_m2(obj.shape, obj.mat, c0 / f, channels);
   }
   t.rcs_band_mean_m2 = band / band_points;
   t.fresnel_coefficient = t.sigma_pec_m2 > 0 ? std::sqrt(t.rcs_m2 / t.sigma_pec_m2) : 0.0;
@@ -529,8 +529,9 @@ result<simulation> simulate(const radar_config& cfg, const scene& s) {
     }
   }
 
+  const auto array = array_channels(cfg);
   for (const auto& o : s.objects)
-    sim.truth.push_back(compute_truth(o, sw.lambda_c, sw.f0, sw.f_last(), s.system_gain));
+    sim.truth.push_back(compute_truth(o, sw.lambda_c, sw.f0, sw.f_last(), s.system_gain, array));
   sim.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return sim;
 }

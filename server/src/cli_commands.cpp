@@ -67,6 +67,7 @@ void add_simulate_options(CLI::App* cmd, simulate_cli& o) {
 void add_demo_options(CLI::App* cmd, demo_cli& o) {
   cmd->add_option("--out", o.out, "where to write the simulated dataset (default: a new temporary directory)");
   cmd->add_option("--layout", o.layout, "byte layout of the simulated captures")->check(CLI::IsMember({"raw", "delaned"}))->capture_default_str();
+  cmd->add_option("--preset", o.preset, "built-in scene: paper (the seven objects) or thick (solid dielectrics)")->capture_default_str();
   cmd->add_flag("--json", o.json, "print every analysis as JSON lines");
 }
 
@@ -114,11 +115,11 @@ int run_demo(const demo_cli& o) {
     if (!mkdtemp(tmpl)) return fail_line("cannot create a temporary directory under /tmp");
     dir = tmpl;
   }
-  auto spec = preset_scene("paper");
-  if (!spec) return fail_line(spec.error(), 1);
+  auto spec = preset_scene(o.preset);
+  if (!spec) return fail_line(spec.error());
   auto w = make_write_options(o.layout, "");
   if (!w) return fail_line(w.error());
-  std::cerr << "demo: simulating the paper's seven objects into " << dir.string() << " ...\n";
+  std::cerr << "demo: simulating preset '" << o.preset << "' into " << dir.string() << " ...\n";
   auto ds = write_object_dataset(*spec, dir, *w);
   if (!ds) return fail_line(ds.error());
 

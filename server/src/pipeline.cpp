@@ -243,9 +243,12 @@ pipeline_result<loaded_capture> load_capture(const fs::path& path, const dsp::ra
   return out;
 }
 
-double physical_optics_sigma_pec(const dsp::geometry_hint& g, double front_range_m, double angle_deg, double wavelength_m) {
-  const dsp::body b = dsp::place_for_measurement(g, front_range_m, angle_deg);
-  return dsp::effective_rcs_m2(b, dsp::material::pec(), wavelength_m);
+dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg) {
+  return [channels = dsp::array_channels(cfg), lambda = cfg.derived.wavelength_m](
+             const dsp::geometry_hint& g, double front_range_m, double angle_deg) {
+    const dsp::body b = dsp::place_for_measurement(g, front_range_m, angle_deg);
+    return dsp::effective_rcs_m2(b, dsp::material::pec(), lambda, channels);
+  };
 }
 
 pipeline_result<dsp::calibration> load_calibration(const fs::path& path) {
@@ -302,7 +305,7 @@ pipeline_result<analysis> analyze(const analyze_request& req) {
 
   dsp::em_options em_opt;
   em_opt.geometry = req.geometry;
-  em_opt.pec_model = &physical_optics_sigma_pec;
+  em_opt.pec_model = physical_optics_pec_model(*cfg);
   if (req.reference) {
     auto ref = measure_capture(*req.reference, req, *cfg, m->background, true);
     if (!ref) return tl::unexpected(pipeline_error{ref.error().kind, "reference: " + ref.error().message});

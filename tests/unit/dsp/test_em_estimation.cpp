@@ -34,13 +34,13 @@ target_stats stats_for(double snr_linear, double range_m, double angle_deg = 0.0
 
 // A stand-in σ_PEC model with a known closed form: a vertical cylinder in the near field,
 // σ ≈ π·a·R (materials.md §6). The real pipeline passes the physical-optics model.
-double cylinder_pec(const geometry_hint& g, double r, double, double) { return pi * g.radius_m * r; }
+double cylinder_pec(const geometry_hint& g, double r, double) { return pi * g.radius_m * r; }
 }  // namespace
 
 TEST(EmEstimation, BeamwidthOfEightElementArray) {
   const auto cfg = paper_cfg();
-  // conventions.md §3: ≈12.8° for 8 elements at d = 2.418 mm, λ ≈ 4.90 mm.
-  EXPECT_NEAR(azimuth_beamwidth_rad(cfg) * 180 / pi, 12.85, 0.15);
+  // conventions.md §3: ≈12.8° for 8 elements; exactly 12.96° at d = 2.418 mm, λ = 4.895 mm.
+  EXPECT_NEAR(azimuth_beamwidth_rad(cfg) * 180 / pi, 12.96, 0.01);
 }
 
 TEST(EmEstimation, CalibrationRoundTripRecoversRcs) {
@@ -79,7 +79,7 @@ TEST(EmEstimation, GeometryModeInvertsPermittivity) {
   geometry_hint g{shape_kind::cylinder, 0.04, 0.2, 0, 0};
   const double r = 0.9, eps = 6.0;
   const double g0 = (std::sqrt(eps) - 1) / (std::sqrt(eps) + 1);
-  const double sigma = g0 * g0 * cylinder_pec(g, r, 0, 0);
+  const double sigma = g0 * g0 * cylinder_pec(g, r, 0);
   em_options opt;
   opt.geometry = g;
   opt.pec_model = cylinder_pec;
@@ -102,7 +102,7 @@ TEST(EmEstimation, PlateUsesAzimuthAsIncidence) {
   calibration cal;
   cal.k_m2 = 2.0e9;
   geometry_hint g{shape_kind::plate, 0, 0.1, 0.15, 0};
-  auto flat = [](const geometry_hint&, double r, double, double) { return pi * r * r; };
+  auto flat = [](const geometry_hint&, double r, double) { return pi * r * r; };
   const double eps = 4.0, psi = 20.0, r = 1.2;
   const double gam = std::abs(fresnel_half_space({eps, 0}, psi * pi / 180, polarization::tm));
   em_options opt;
@@ -124,7 +124,7 @@ TEST(EmEstimation, MetalIsConductorLikeWithNullPermittivity) {
   opt.pec_model = cylinder_pec;
   const double r = 0.7;
   // 0.5 dB above the PEC prediction: Γ_f clamps to 1 and the note says why.
-  const double sigma = 1.122 * cylinder_pec(g, r, 0, 0);
+  const double sigma = 1.122 * cylinder_pec(g, r, 0);
   auto em = estimate_em(stats_for(cal.k_m2 * sigma / std::pow(r, 4), r), &cal, cfg, opt);
   ASSERT_TRUE(em);
   EXPECT_TRUE(em->flags.conductor_like);

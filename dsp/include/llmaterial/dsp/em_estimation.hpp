@@ -3,6 +3,7 @@
 /// calibration K (paper eq. 5), RCS σ, power reflection coefficient ρ (eq. 7), Fresnel
 /// coefficient Γ_f in three normalisation modes, relative permittivity ε_r (eqs. 15/16), each with
 /// a 68 % interval, and the quality flags. Pure functions; thread-safe.
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -71,15 +72,15 @@ struct reference_measurement {
 };
 
 /// Effective RCS of a perfect conductor of the hinted shape with its front surface at
-/// `front_range_m` and azimuth `angle_deg` (m²). Supplied by the caller so this module does not
-/// depend on the scattering model (the pipeline passes the physical-optics model).
-using sigma_pec_model = double (*)(const geometry_hint&, double front_range_m, double angle_deg,
-                                   double wavelength_m);
+/// `front_range_m` and azimuth `angle_deg` (m²), as this radar measures it. Supplied by the caller
+/// so this module does not depend on the scattering model (the pipeline passes the
+/// physical-optics model averaged over the radar's virtual channels).
+using sigma_pec_model = std::function<double(const geometry_hint&, double front_range_m, double angle_deg)>;
 
 struct em_options {
   std::optional<geometry_hint> geometry;            ///< selects `geometry` mode when set
   std::optional<reference_measurement> reference;   ///< selects `reference` mode when set
-  sigma_pec_model pec_model = nullptr;              ///< required for `geometry` mode
+  sigma_pec_model pec_model;                        ///< required for `geometry` mode
   polarization pol = polarization::tm;              ///< paper eq. 8 is the TM form
   double conductor_gamma = 0.85;   ///< Γ_f at or above this is conductor-like (ρ ≥ 0.72; water is 0.69)
   double low_snr_db = 15.0;

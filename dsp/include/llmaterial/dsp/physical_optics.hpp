@@ -16,6 +16,7 @@
 
 #include "llmaterial/dsp/fresnel.hpp"
 #include "llmaterial/dsp/geometry.hpp"
+#include "llmaterial/dsp/radar_config.hpp"
 
 namespace llmaterial::dsp {
 
@@ -150,5 +151,24 @@ cdouble scattered_field(std::span<const facet> facets, const material& mat, cons
 /// streamed, not stored).
 /// Returns 0 for a body that the origin cannot see (no lit facet) or that contains the origin.
 double effective_rcs_m2(const body& b, const material& mat, double wavelength_m);
+
+/// The elements behind one virtual channel: its TX (several when they fire in one chirp) and RX.
+struct channel_elements {
+  std::vector<vec3> tx_m;
+  vec3 rx_m{};
+};
+
+/// Element positions of every virtual channel of `cfg` (conventions.md §1: (x, z) in units of d,
+/// y = 0), in channel order. The simulator synthesises exactly these pairs.
+std::vector<channel_elements> array_channels(const radar_config& cfg);
+
+/// Effective RCS (m²) as the array measures it: R⁴ · mean over channels of |Σ_tx E(tx, rx)|²/n_tx²,
+/// R = front_range_m(b). The radar's processed power is the non-coherent sum over virtual channels,
+/// and for a flat face in its near field the bistatic pairs, a few centimetres apart, see different
+/// Fresnel-zone edges (a 15 × 12 cm face at 0.6 m: +1.25 dB over the monostatic value at the
+/// origin), so truth and σ_PEC must be averaged over the same pairs. With no channels this is the
+/// monostatic effective_rcs_m2.
+double effective_rcs_m2(const body& b, const material& mat, double wavelength_m,
+                        std::span<const channel_elements> channels);
 
 }  // namespace llmaterial::dsp

@@ -97,9 +97,11 @@ struct object_truth {
 };
 
 /// Truth of one object for a radar with centre wavelength `wavelength_m`, sampled sweep
-/// [f_lo, f_hi] (for rcs_band_mean_m2) and system gain.
+/// [f_lo, f_hi] (for rcs_band_mean_m2) and system gain. σ values are averaged over `channels`
+/// (array_channels(cfg): what the radar measures; empty = monostatic at the origin).
 object_truth compute_truth(const scene_object& obj, double wavelength_m, double f_lo_hz, double f_hi_hz,
-                           double system_gain = default_system_gain);
+                           double system_gain = default_system_gain,
+                           std::span<const channel_elements> channels = {});
 
 /// A simulated capture.
 struct simulation {

@@ -27,6 +27,7 @@ struct simulate_cli {
 struct demo_cli {
   std::string out;         ///< dataset directory (default: a fresh temporary directory)
   std::string layout = "raw";
+  std::string preset = "paper";  ///< built-in scene to simulate
   bool json = false;
 };
 

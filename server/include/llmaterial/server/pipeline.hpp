@@ -74,9 +74,9 @@ pipeline_result<loaded_capture> load_capture(const std::filesystem::path& path, 
 /// Reads and parses a .cfg file.
 pipeline_result<dsp::radar_config> load_config(const std::filesystem::path& path);
 
-/// σ_PEC of a hinted shape by the physical-optics model (the `geometry` normalisation).
-double physical_optics_sigma_pec(const dsp::geometry_hint& g, double front_range_m, double angle_deg,
-                                 double wavelength_m);
+/// σ_PEC of a hinted shape by the physical-optics model, averaged over the virtual channels of
+/// `cfg` exactly as the radar measures (the `geometry` normalisation).
+dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg);
 
 /// conventions.md `analyze`.
 pipeline_result<analysis> analyze(const analyze_request& request);

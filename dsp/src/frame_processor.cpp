@@ -1,0 +1,857 @@
+#include "llmaterial/dsp/frame_processor.hpp"
+
+#include <fftw3.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <iomanip>
+#include <limits>
+#include <sstream>
+#include <string>
+
+// Allocation rule: every std::vector below is sized in create() (or build_background_model) and
+// only indexed afterwards; per-frame methods use clear()/push_back within reserved capacity,
+// FFTW plans made once, and Eigen types of fixed capacity (beamforming.hpp). The unit test
+// FrameProcessor.PerFrameCallsDoNotAllocate counts operator new calls to hold us to it.
+
+namespace llmaterial::dsp {
+
+namespace {
+
+constexpr double pi = 3.14159265358979323846;
+constexpr double two_pi = 2.0 * pi;
+
+fftwf_complex* fc(cfloat* p) { return reinterpret_cast<fftwf_complex*>(p); }
+
+// FFTW-aligned complex buffer (SIMD codelets need 16/32-byte alignment; std::vector gives 16).
+class fft_buffer {
+ public:
+  fft_buffer() = default;
+  explicit fft_buffer(std::size_t n) : n_(n) {
+    p_ = reinterpret_cast<cfloat*>(fftwf_alloc_complex(n > 0 ? n : 1));
+    std::fill(p_, p_ + n_, cfloat{});
+  }
+  fft_buffer(fft_buffer&& o) noexcept : p_(o.p_), n_(o.n_) { o.p_ = nullptr; o.n_ = 0; }
+  fft_buffer& operator=(fft_buffer&& o) noexcept {
+    std::swap(p_, o.p_);
+    std::swap(n_, o.n_);
+    return *this;
+  }
+  fft_buffer(const fft_buffer&) = delete;
+  fft_buffer& operator=(const fft_buffer&) = delete;
+  ~fft_buffer() { if (p_) fftwf_free(p_); }
+  cfloat* data() { return p_; }
+  const cfloat* data() const { return p_; }
+  std::size_t size() const { return n_; }
+  cfloat& operator[](std::size_t i) { return p_[i]; }
+  const cfloat& operator[](std::size_t i) const { return p_[i]; }
+  void zero() { std::fill(p_, p_ + n_, cfloat{}); }
+
+ private:
+  cfloat* p_ = nullptr;
+  std::size_t n_ = 0;
+};
+
+// Plain complex multiply: std::complex's operator* guards against NaN/inf with a slow path.
+inline cfloat cmul(cfloat a, cfloat b) {
+  return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
+}
+inline float norm2(cfloat a) { return a.real() * a.real() + a.imag() * a.imag(); }
+
+// Median of Gamma(K, 1): the noise fallback converts a median of Gamma(K)-distributed cells to
+// their mean (K = 1 gives the familiar median/ln 2).
+double gamma_median(int k) {
+  auto cdf = [k](double x) {
+    double term = 1.0, sum = 1.0;
+    for (int i = 1; i < k; ++i) {
+      term *= x / i;
+      sum += term;
+    }
+    return 1.0 - std::exp(-x) * sum;
+  };
+  double lo = 0, hi = k + 10.0 * std::sqrt(static_cast<double>(k)) + 10;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (cdf(mid) < 0.5 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+std::string fmt(double v, int prec = 2) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(prec) << v;
+  return os.str();
+}
+
+void fft_of_windowed(std::span<const cfloat> in, std::span<cfloat> out, int n) {
+  // Only used by the background builder: one plan per call is fine off the per-frame path.
+  fft_buffer a(static_cast<std::size_t>(n)), b(static_cast<std::size_t>(n));
+  fftwf_plan plan;
+  {
+    std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+    plan = fftwf_plan_dft_1d(n, fc(a.data()), fc(b.data()), FFTW_FORWARD, FFTW_ESTIMATE);
+  }
+  const std::size_t chans = in.size() / static_cast<std::size_t>(n);
+  for (std::size_t c = 0; c < chans; ++c) {
+    std::copy_n(in.data() + c * n, n, a.data());
+    fftwf_execute(plan);
+    std::copy_n(b.data(), n, out.data() + c * n);
+  }
+  std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+  fftwf_destroy_plan(plan);
+}
+
+}  // namespace
+
+std::mutex& fftw_planner_mutex() {
+  static std::mutex m;
+  return m;
+}
+
+std::string processing_id(const processing_options& o) {
+  return std::string("range=") + to_string(o.range_window) + ";doppler=" + to_string(o.doppler_window) +
+         ";rd=noncoherent-sum;snr=dtft-peak/mean-free-cells";
+}
+
+result<background_model> build_background_model(const radar_cube& bg, const radar_config& cfg, window_kind window) {
+  const auto& d = cfg.derived;
+  if (bg.channels != d.num_virtual || bg.samples != d.num_samples) {
+    return fail(error_kind::mismatch, "background capture has " + std::to_string(bg.channels) + " channels x " +
+                                          std::to_string(bg.samples) + " samples, the config (" + cfg.source + ") " +
+                                          std::to_string(d.num_virtual) + " x " + std::to_string(d.num_samples));
+  }
+  if (bg.frames <= 0 || bg.loops <= 0 || bg.data.size() != static_cast<std::size_t>(bg.frames) * bg.frame_size()) {
+    return fail(error_kind::invalid_argument, "background capture is empty");
+  }
+  background_model m;
+  m.channels_ = bg.channels;
+  m.samples_ = bg.samples;
+  m.window_ = window;
+  m.chirps_ = bg.frames * bg.loops;
+  const int n = bg.samples;
+  const auto w = make_window(window, n);
+  std::vector<std::complex<double>> acc(static_cast<std::size_t>(bg.channels) * n);
+  for (int f = 0; f < bg.frames; ++f) {
+    for (int l = 0; l < bg.loops; ++l) {
+      for (int v = 0; v < bg.channels; ++v) {
+        const cfloat* x = &bg.at(f, l, v, 0);
+        auto* a = acc.data() + static_cast<std::size_t>(v) * n;
+        for (int i = 0; i < n; ++i) a[i] += std::complex<double>(x[i]);
+      }
+    }
+  }
+  m.time_.resize(acc.size());
+  const double inv = 1.0 / m.chirps_;
+  for (std::size_t i = 0; i < acc.size(); ++i) {
+    m.time_[i] = cfloat(acc[i] * (inv * w[i % static_cast<std::size_t>(n)]));
+  }
+  m.spectrum_.resize(acc.size());
+  fft_of_windowed(m.time_, m.spectrum_, n);
+  return m;
+}
+
+struct frame_processor::impl {
+  processing_options opt;
+  int n = 0, l = 0, v = 0, zd = 0, m = 0;  // samples, loops, channels, zero-Doppler bin, angle FFT
+  double range_bin_m = 0, velocity_bin_mps = 0, wavelength_m = 0, chirp_period_s = 0, loop_period_s = 0;
+  std::vector<int> slot;         // TDM slot of each virtual channel
+  std::vector<int> az;           // azimuth channels, sorted by x
+  std::vector<int> az_index;     // their positions on the FFT grid
+  linear_array az_array;
+  double az_spacing_m = 0;
+  std::vector<int> ra_bins;      // FFT bin of each RA column
+  std::vector<double> ra_u;      // u = sinθ of each RA column
+  std::vector<float> range_win;
+  std::vector<float> range_win2;  // the range window duplicated per I/Q component
+  std::vector<float> doppler_win;
+  std::vector<cfloat> dmod;      // Doppler window × fftshift modulation
+  window_gains rg, dg;
+
+  fft_buffer windowed, range, doppler, dop_in, ra_in, ra_out, det_in, det_out;
+  fft_buffer z_in, z_time, z_pad, z_pad_f, ac_in, ac_out;  // sub-bin range refinement
+  fftwf_plan range_plan = nullptr, doppler_plan = nullptr, ra_plan = nullptr, det_plan = nullptr;
+  fftwf_plan z_plan = nullptr, z_pad_plan = nullptr, ac_plan = nullptr;
+
+  bool has_bg = false;
+  std::vector<cfloat> bg_time, bg_spec;
+
+  power_map rd, ra;
+  std::optional<cfar_detector> cfar;
+  std::vector<detection> dets;
+  std::vector<double> range_axis, velocity_axis, angle_axis;
+  float peak_adc = 0;
+
+  // measurement scratch
+  std::vector<cfloat> kernel, snap;
+  std::vector<std::complex<double>> rho;  // channel-summed autocorrelation of z, lags 0..N−1
+  std::vector<cfloat> bg_k;
+  std::vector<float> base_mask, mask;  // 1 = may serve as a noise cell
+  std::vector<std::uint8_t> row_excl;
+  mutable std::vector<float> scratch;
+  std::vector<cfloat> slot_comp;
+  int noise_row0 = 0, noise_row1 = 0;  // inclusive rows allowed as noise cells
+  double median_to_mean = 1;           // mean/median of a Gamma(looks) cell
+
+  ~impl() {
+    std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+    for (auto* p : {range_plan, doppler_plan, ra_plan, det_plan, z_plan, z_pad_plan, ac_plan}) {
+      if (p) fftwf_destroy_plan(p);
+    }
+  }
+
+  std::size_t dop_index(int ch, int k, int d) const {
+    return (static_cast<std::size_t>(ch) * n + k) * l + d;
+  }
+  // TDM phase of each slot for Doppler frequency (in bins, signed) m_bins: exp(−j·2π·f_D·k·Tc).
+  void fill_slot_comp(double m_bins) {
+    const double fd_hz = m_bins / (l * loop_period_s);
+    for (std::size_t k = 0; k < slot_comp.size(); ++k) {
+      const double ph = opt.tdm_compensation ? -two_pi * fd_hz * static_cast<double>(k) * chirp_period_s : 0.0;
+      slot_comp[k] = cfloat(static_cast<float>(std::cos(ph)), static_cast<float>(std::sin(ph)));
+    }
+  }
+  // e^{−j2π·kf·n/N}, by a double-precision recurrence (no sincos per sample).
+  void fill_kernel(double kf) {
+    const std::complex<double> rot = std::polar(1.0, -two_pi * kf / n);
+    std::complex<double> w = 1.0;
+    for (int i = 0; i < n; ++i) {
+      kernel[static_cast<std::size_t>(i)] = cfloat(w);
+      w *= rot;
+      if ((i & 63) == 63) w = std::polar(1.0, -two_pi * kf * (i + 1) / n);  // bound rounding drift
+    }
+  }
+  // Σ_v |DTFT of z_v at kf|² = Σ_m ρ[m]·e^{−j2π·kf·m/N} = ρ₀ + 2·Re Σ_{m≥1} ρ_m·e^{−j2π·kf·m/N}:
+  // the RD power at (fractional range, this Doppler bin) from N lags instead of V·N samples.
+  double dtft_power(double kf) const {
+    // Plain real arithmetic: std::complex's operator* takes a NaN-recovery branch per product.
+    const double ang = -two_pi * kf / n;
+    const double cr = std::cos(ang), ci = std::sin(ang);
+    double er = cr, ei = ci, acc = 0;
+    for (int m = 1; m < n; ++m) {
+      const auto& r = rho[static_cast<std::size_t>(m)];
+      acc += r.real() * er - r.imag() * ei;
+      const double t = er * cr - ei * ci;
+      ei = er * ci + ei * cr;
+      er = t;
+    }
+    return rho[0].real() + 2.0 * acc;
+  }
+  double angle_of_u(double u) const { return std::asin(std::clamp(u, -1.0, 1.0)) * 180.0 / pi; }
+  // Bartlett angle of one RD cell from the zero-padded FFT (parabolic interpolation in dB).
+  bool cell_angle(int k, int d, double& angle_deg) {
+    if (az.size() < 2 || ra_bins.empty()) return false;
+    fill_slot_comp(d - zd);
+    for (std::size_t i = 0; i < az.size(); ++i) {
+      det_in[static_cast<std::size_t>(az_index[i])] =
+          cmul(doppler[dop_index(az[i], k, d)], slot_comp[static_cast<std::size_t>(slot[static_cast<std::size_t>(az[i])])]);
+    }
+    fftwf_execute(det_plan);
+    int best = 0;
+    float best_p = -1;
+    for (std::size_t c = 0; c < ra_bins.size(); ++c) {
+      const float p = norm2(det_out[static_cast<std::size_t>(ra_bins[c])]);
+      if (p > best_p) {
+        best_p = p;
+        best = static_cast<int>(c);
+      }
+    }
+    double u = ra_u[static_cast<std::size_t>(best)];
+    if (best > 0 && best + 1 < static_cast<int>(ra_bins.size())) {
+      const double a = 10 * std::log10(norm2(det_out[static_cast<std::size_t>(ra_bins[best - 1])]) + 1e-30);
+      const double b = 10 * std::log10(best_p + 1e-30);
+      const double c = 10 * std::log10(norm2(det_out[static_cast<std::size_t>(ra_bins[best + 1])]) + 1e-30);
+      const double den = a - 2 * b + c;
+      if (den < 0) u += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * (ra_u[1] - ra_u[0]);
+    }
+    angle_deg = angle_of_u(u);
+    return true;
+  }
+};
+
+frame_processor::frame_processor(std::unique_ptr<impl> p) : p_(std::move(p)) {}
+frame_processor::frame_processor(frame_processor&&) noexcept = default;
+frame_processor& frame_processor::operator=(frame_processor&&) noexcept = default;
+frame_processor::~frame_processor() = default;
+
+result<frame_processor> frame_processor::create(const radar_config& cfg, const processing_options& o,
+                                                const background_model* background) {
+  const auto& d = cfg.derived;
+  if (d.num_samples < 2 || d.num_loops < 1 || d.num_virtual < 1 ||
+      static_cast<int>(cfg.channels.size()) != d.num_virtual) {
+    return fail(error_kind::invalid_config, cfg.source + ": need >= 2 samples, >= 1 loop and a channel table (got " +
+                                                std::to_string(d.num_samples) + " samples, " + std::to_string(d.num_loops) +
+                                                " loops, " + std::to_string(d.num_virtual) + " channels)");
+  }
+  if (!(d.wavelength_m > 0) || !(d.range_bin_m > 0) || !(d.loop_period_s > 0) || !(d.chirp_period_s > 0)) {
+    return fail(error_kind::invalid_config, cfg.source + ": derived wavelength, range bin or chirp period missing");
+  }
+  if (o.angle_fft_size < 2 || o.angle_fft_size > 4096) {
+    return fail(error_kind::invalid_argument, "angle_fft_size must be in 2..4096 (got " + std::to_string(o.angle_fft_size) + ")");
+  }
+  if (!(o.capon_loading >= 0)) return fail(error_kind::invalid_argument, "capon_loading must be >= 0");
+
+  auto p = std::make_unique<impl>();
+  impl& s = *p;
+  s.opt = o;
+  s.n = d.num_samples;
+  s.l = d.num_loops;
+  s.v = d.num_virtual;
+  s.zd = s.l / 2;
+  s.m = o.angle_fft_size;
+  s.range_bin_m = d.range_bin_m;
+  s.velocity_bin_mps = d.wavelength_m / (2.0 * s.l * d.loop_period_s);
+  s.wavelength_m = d.wavelength_m;
+  s.chirp_period_s = d.chirp_period_s;
+  s.loop_period_s = d.loop_period_s;
+  int slots = 1;
+  for (const auto& ch : cfg.channels) {
+    s.slot.push_back(ch.slot);
+    slots = std::max(slots, ch.slot + 1);
+  }
+  s.slot_comp.assign(static_cast<std::size_t>(slots), cfloat(1, 0));
+
+  // Azimuth ULA and its place on the zero-padded FFT grid.
+  s.az = cfg.azimuth_channels();
+  if (static_cast<int>(s.az.size()) > max_array_elements) s.az.resize(max_array_elements);
+  if (!s.az.empty()) {
+    std::vector<double> x;
+    for (int ch : s.az) x.push_back(cfg.channels[static_cast<std::size_t>(ch)].x_m);
+    auto arr = make_linear_array(x, d.wavelength_m);
+    if (!arr) return tl::unexpected(arr.error());
+    s.az_array = std::move(*arr);
+  }
+  if (s.az.size() >= 2) {
+    const auto& x = s.az_array.x_m;
+    double dmin = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 1; i < x.size(); ++i) dmin = std::min(dmin, x[i] - x[i - 1]);
+    if (!(dmin > 0)) return fail(error_kind::invalid_config, cfg.source + ": two azimuth channels share a position");
+    s.az_spacing_m = dmin;
+    for (double xi : x) {
+      const double q = (xi - x[0]) / dmin;
+      const int idx = static_cast<int>(std::lround(q));
+      if (std::fabs(q - idx) > 1e-3) {
+        return fail(error_kind::invalid_config, cfg.source + ": azimuth channels are not on a uniform grid");
+      }
+      if (idx >= s.m) {
+        return fail(error_kind::invalid_argument, "angle_fft_size " + std::to_string(s.m) +
+                                                      " is shorter than the azimuth aperture (" + std::to_string(idx + 1) + " elements)");
+      }
+      s.az_index.push_back(idx);
+    }
+    // u = sinθ of FFT bin m (backward FFT, so a(θ)'s phase −2π·x·u/λ lands at +u).
+    for (int c = 0; c < s.m; ++c) {
+      const int mm = c - s.m / 2;
+      const double u = mm * d.wavelength_m / (s.m * dmin);
+      if (std::fabs(u) > 1.0) continue;
+      s.ra_bins.push_back(((mm % s.m) + s.m) % s.m);
+      s.ra_u.push_back(u);
+      s.angle_axis.push_back(s.angle_of_u(u));
+    }
+  }
+  if (s.ra_bins.empty()) s.angle_axis.assign(1, 0.0);
+
+  s.range_win = make_window(o.range_window, s.n);
+  for (float w : s.range_win) s.range_win2.insert(s.range_win2.end(), {w, w});
+  s.doppler_win = make_window(o.doppler_window, s.l);
+  s.rg = gains_of(s.range_win);
+  s.dg = gains_of(s.doppler_win);
+  s.dmod.resize(static_cast<std::size_t>(s.l));
+  for (int i = 0; i < s.l; ++i) {
+    // Multiplying by e^{j2π·(L/2)·l/L} shifts the spectrum by L/2: index L/2 becomes zero Doppler.
+    s.dmod[static_cast<std::size_t>(i)] =
+        cfloat(std::polar(static_cast<double>(s.doppler_win[static_cast<std::size_t>(i)]), two_pi * s.zd * i / s.l));
+  }
+
+  const std::size_t cube = static_cast<std::size_t>(s.l) * s.v * s.n;
+  s.windowed = fft_buffer(cube);
+  s.range = fft_buffer(cube);
+  s.doppler = fft_buffer(cube);
+  s.dop_in = fft_buffer(static_cast<std::size_t>(s.l) * s.n);  // one channel
+  s.ra_in = fft_buffer(static_cast<std::size_t>(s.n) * s.m);
+  s.ra_out = fft_buffer(static_cast<std::size_t>(s.n) * s.m);
+  s.det_in = fft_buffer(static_cast<std::size_t>(s.m));
+  s.det_out = fft_buffer(static_cast<std::size_t>(s.m));
+  const std::size_t vn = static_cast<std::size_t>(s.v) * s.n;
+  s.z_in = fft_buffer(vn);
+  s.z_time = fft_buffer(vn);
+  s.z_pad = fft_buffer(2 * vn);
+  s.z_pad_f = fft_buffer(2 * vn);
+  s.ac_in = fft_buffer(2 * static_cast<std::size_t>(s.n));
+  s.ac_out = fft_buffer(2 * static_cast<std::size_t>(s.n));
+  {
+    std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+    const unsigned flags = o.fftw_measure ? FFTW_MEASURE : FFTW_ESTIMATE;
+    int nn = s.n, ll = s.l, mm = s.m;
+    // One channel's block at a time (executed on every channel with fftwf_execute_dft): a
+    // channel's chirps stay in L2 from windowing to the RD map instead of streaming the whole
+    // cube through memory once per step. Blocks whose size breaks SIMD alignment plan unaligned.
+    const std::size_t block_bytes = static_cast<std::size_t>(s.l) * s.n * sizeof(cfloat);
+    const unsigned bflags = flags | (block_bytes % 64 ? FFTW_UNALIGNED : 0u);
+    s.range_plan = fftwf_plan_many_dft(1, &nn, s.l, fc(s.windowed.data()), nullptr, 1, s.n,
+                                       fc(s.range.data()), nullptr, 1, s.n, FFTW_FORWARD, bflags);
+    // Reads the loop × range block with stride N and writes range × Doppler: FFTW does the corner
+    // turn inside the transform, as fast as a contiguous plan (measured) and without a copy pass.
+    s.doppler_plan = fftwf_plan_many_dft(1, &ll, s.n, fc(s.dop_in.data()), nullptr, s.n, 1,
+                                         fc(s.doppler.data()), nullptr, 1, s.l, FFTW_FORWARD, bflags);
+    s.ra_plan = fftwf_plan_many_dft(1, &mm, s.n, fc(s.ra_in.data()), nullptr, 1, s.m, fc(s.ra_out.data()),
+                                    nullptr, 1, s.m, FFTW_BACKWARD, flags);
+    s.det_plan = fftwf_plan_dft_1d(s.m, fc(s.det_in.data()), fc(s.det_out.data()), FFTW_BACKWARD, flags);
+    int n2 = 2 * s.n;
+    s.z_plan = fftwf_plan_many_dft(1, &nn, s.v, fc(s.z_in.data()), nullptr, 1, s.n, fc(s.z_time.data()), nullptr,
+                                   1, s.n, FFTW_BACKWARD, flags);
+    s.z_pad_plan = fftwf_plan_many_dft(1, &n2, s.v, fc(s.z_pad.data()), nullptr, 1, n2, fc(s.z_pad_f.data()),
+                                       nullptr, 1, n2, FFTW_FORWARD, flags);
+    s.ac_plan = fftwf_plan_dft_1d(n2, fc(s.ac_in.data()), fc(s.ac_out.data()), FFTW_BACKWARD, flags);
+  }
+  if (!s.range_plan || !s.doppler_plan || !s.ra_plan || !s.det_plan || !s.z_plan || !s.z_pad_plan || !s.ac_plan) {
+    return fail(error_kind::internal, "FFTW could not plan the transforms");
+  }
+  // FFTW_MEASURE scribbles on the arrays; the zero padding of the angle FFT inputs must be real zeros.
+  s.ra_in.zero();
+  s.det_in.zero();
+  s.z_pad.zero();
+
+  s.bg_time.assign(static_cast<std::size_t>(s.v) * s.n, cfloat{});
+  s.bg_spec.assign(static_cast<std::size_t>(s.v) * s.n, cfloat{});
+  s.rd.rows = s.n;
+  s.rd.cols = s.l;
+  s.rd.values.assign(static_cast<std::size_t>(s.n) * s.l, 0.0f);
+  s.ra.rows = s.n;
+  s.ra.cols = static_cast<int>(s.angle_axis.size());
+  s.ra.values.assign(static_cast<std::size_t>(s.n) * s.ra.cols, 0.0f);
+
+  cfar_options co = o.cfar;
+  if (co.looks <= 0) co.looks = s.v;
+  auto cf = cfar_detector::create(s.n, s.l, co);
+  if (!cf) return tl::unexpected(cf.error());
+  s.cfar.emplace(std::move(*cf));
+  s.opt.cfar.looks = co.looks;
+  s.dets.reserve(static_cast<std::size_t>(std::max(1, co.max_detections)));
+
+  for (int k = 0; k < s.n; ++k) s.range_axis.push_back(k * s.range_bin_m);
+  for (int dd = 0; dd < s.l; ++dd) s.velocity_axis.push_back((dd - s.zd) * s.velocity_bin_mps);
+
+  s.kernel.assign(static_cast<std::size_t>(s.n), cfloat{});
+  s.rho.assign(static_cast<std::size_t>(s.n), 0.0);
+  s.snap.assign(s.az.size() * static_cast<std::size_t>(s.l), cfloat{});
+  s.bg_k.assign(s.az.size(), cfloat{});
+  s.scratch.assign(static_cast<std::size_t>(s.n) * s.l, 0.0f);
+  s.mask.assign(static_cast<std::size_t>(s.n) * s.l, 0.0f);
+  s.row_excl.assign(static_cast<std::size_t>(s.n), 0);
+  // Noise cells: inside the noise range interval and away from zero Doppler, where static
+  // clutter (and the static target) lives.
+  const double r_lo = o.noise_min_range_m > 0 ? o.noise_min_range_m : 2 * s.range_bin_m;
+  const double r_hi = o.noise_max_range_m > 0 ? o.noise_max_range_m
+                                              : (d.max_range_usable_m > 0 ? d.max_range_usable_m : s.n * s.range_bin_m);
+  s.noise_row0 = std::clamp(static_cast<int>(std::ceil(r_lo / s.range_bin_m - 1e-9)), 0, s.n - 1);
+  s.noise_row1 = std::clamp(static_cast<int>(std::floor(r_hi / s.range_bin_m + 1e-9)), s.noise_row0, s.n - 1);
+  s.base_mask.assign(static_cast<std::size_t>(s.n) * s.l, 1.0f);
+  for (int k = 0; k < s.n; ++k) {
+    for (int dd = 0; dd < s.l; ++dd) {
+      int dz = std::abs(dd - s.zd);
+      dz = std::min(dz, s.l - dz);
+      if (k < s.noise_row0 || k > s.noise_row1 || dz <= o.zero_doppler_guard) {
+        s.base_mask[static_cast<std::size_t>(k) * s.l + dd] = 0.0f;
+      }
+    }
+  }
+  s.median_to_mean = co.looks / gamma_median(co.looks);
+
+  frame_processor fp(std::move(p));
+  if (background) {
+    auto r = fp.set_background(*background);
+    if (!r) return tl::unexpected(r.error());
+  }
+  return fp;
+}
+
+result<void> frame_processor::set_background(const background_model& bg) {
+  impl& s = *p_;
+  if (bg.channels() != s.v || bg.samples() != s.n) {
+    return fail(error_kind::mismatch, "background model has " + std::to_string(bg.channels()) + " channels x " +
+                                          std::to_string(bg.samples()) + " samples, the frames have " +
+                                          std::to_string(s.v) + " x " + std::to_string(s.n));
+  }
+  if (bg.window() != s.opt.range_window) {
+    return fail(error_kind::mismatch, std::string("background model was built with the ") + to_string(bg.window()) +
+                                          " window, processing uses " + to_string(s.opt.range_window));
+  }
+  std::copy(bg.mean_windowed_chirp().begin(), bg.mean_windowed_chirp().end(), s.bg_time.begin());
+  std::copy(bg.mean_spectrum().begin(), bg.mean_spectrum().end(), s.bg_spec.begin());
+  s.has_bg = true;
+  return {};
+}
+
+void frame_processor::clear_background() {
+  std::fill(p_->bg_time.begin(), p_->bg_time.end(), cfloat{});
+  std::fill(p_->bg_spec.begin(), p_->bg_spec.end(), cfloat{});
+  p_->has_bg = false;
+}
+
+bool frame_processor::has_background() const { return p_->has_bg; }
+
+result<void> frame_processor::process(std::span<const cfloat> frame) {
+  impl& s = *p_;
+  const std::size_t cube = static_cast<std::size_t>(s.l) * s.v * s.n;
+  if (frame.size() != cube) {
+    return fail(error_kind::invalid_argument, "frame has " + std::to_string(frame.size()) + " samples, expected " +
+                                                  std::to_string(s.l) + " loops x " + std::to_string(s.v) +
+                                                  " channels x " + std::to_string(s.n) + " samples");
+  }
+  // Channel by channel: window → range FFT → corner turn (with background subtraction and the
+  // Doppler window) → Doppler FFT → accumulate the RD map. Layouts: windowed/range are
+  // channel × loop × sample, doppler is channel × range × Doppler.
+  const std::size_t nn = static_cast<std::size_t>(s.n), ll = static_cast<std::size_t>(s.l);
+  const std::size_t blk = nn * ll;
+  float peak = 0;
+  std::fill(s.rd.values.begin(), s.rd.values.end(), 0.0f);
+  for (int ch = 0; ch < s.v; ++ch) {
+    cfloat* win = s.windowed.data() + ch * blk;
+    cfloat* rng = s.range.data() + ch * blk;
+    cfloat* dop = s.doppler.data() + ch * blk;
+    // 1. Window (as a float loop over interleaved I/Q, so it vectorises) and note the largest
+    //    ADC component for the saturation report.
+    for (int lp = 0; lp < s.l; ++lp) {
+      const float* x = reinterpret_cast<const float*>(frame.data() + (static_cast<std::size_t>(lp) * s.v + ch) * nn);
+      float* y = reinterpret_cast<float*>(win + lp * nn);
+      const float* w2 = s.range_win2.data();
+      for (std::size_t i = 0; i < 2 * nn; ++i) y[i] = x[i] * w2[i];
+      peak = std::max(peak, Eigen::Map<const Eigen::ArrayXf>(x, static_cast<Eigen::Index>(2 * nn)).abs().maxCoeff());
+    }
+    // 2. Range FFT of the channel's chirps.
+    fftwf_execute_dft(s.range_plan, fc(win), fc(rng));
+    // 3. Subtract the empty scene's mean spectrum from every chirp and apply the Doppler window
+    //    with its fftshift modulation (a contiguous, vectorisable pass).
+    //    The range spectra themselves stay untouched for the Capon RA map.
+    //    (Eigen's complex packets vectorise this; GCC's loop over interleaved floats does not.)
+    using carray = Eigen::Map<Eigen::ArrayXcf>;
+    using const_carray = Eigen::Map<const Eigen::ArrayXcf>;
+    const Eigen::Index en = s.n;
+    const const_carray bg(s.bg_spec.data() + ch * nn, en);
+    for (int lp = 0; lp < s.l; ++lp) {
+      carray(s.dop_in.data() + lp * nn, en) = (const_carray(rng + lp * nn, en) - bg) * s.dmod[static_cast<std::size_t>(lp)];
+    }
+    // 4. Doppler FFT per range bin, transposing into the channel's range × Doppler block.
+    fftwf_execute_dft(s.doppler_plan, fc(s.dop_in.data()), fc(dop));
+    // 5. RD map: non-coherent sum over virtual channels.
+    Eigen::Map<Eigen::ArrayXf>(s.rd.values.data(), static_cast<Eigen::Index>(blk)) +=
+        const_carray(dop, static_cast<Eigen::Index>(blk)).abs2();
+  }
+  s.peak_adc = peak;
+  // 6. CFAR, and physical coordinates (with a quick FFT angle) for every grouped detection.
+  auto found = s.cfar->detect(s.rd.values);
+  if (!found) return tl::unexpected(found.error());
+  s.dets.clear();
+  for (const auto& c : *found) {
+    detection dt;
+    dt.range_bin = c.row;
+    dt.doppler_bin = c.col;
+    dt.range_m = c.row * s.range_bin_m;
+    dt.velocity_mps = (c.col - s.zd) * s.velocity_bin_mps;
+    dt.power = c.power;
+    dt.threshold = c.threshold;
+    dt.angle_valid = s.cell_angle(c.row, c.col, dt.angle_deg);
+    if (s.dets.size() < s.dets.capacity()) s.dets.push_back(dt);
+  }
+  return {};
+}
+
+result<target_cell> frame_processor::select_target(const target_window& win, const target_hint* hint) const {
+  const impl& s = *p_;
+  int best = -1, best_static = -1;
+  for (std::size_t i = 0; i < s.dets.size(); ++i) {
+    const auto& d = s.dets[i];
+    bool ok;
+    if (hint) {
+      ok = std::fabs(d.range_m - hint->range_m) <= hint->range_tolerance_m;
+      if (ok && hint->angle_deg) ok = d.angle_valid && std::fabs(d.angle_deg - *hint->angle_deg) <= hint->angle_tolerance_deg;
+    } else {
+      ok = d.range_m >= win.min_range_m && d.range_m <= win.max_range_m;
+      if (ok && d.angle_valid) ok = d.angle_deg >= win.min_angle_deg && d.angle_deg <= win.max_angle_deg;
+    }
+    if (!ok) continue;
+    if (best < 0 || d.power > s.dets[static_cast<std::size_t>(best)].power) best = static_cast<int>(i);
+    if (d.doppler_bin == s.zd && (best_static < 0 || d.power > s.dets[static_cast<std::size_t>(best_static)].power)) {
+      best_static = static_cast<int>(i);
+    }
+  }
+  const int pick = (win.prefer_static && best_static >= 0) ? best_static : best;
+  if (pick >= 0) return target_cell{s.dets[static_cast<std::size_t>(pick)].range_bin, s.dets[static_cast<std::size_t>(pick)].doppler_bin};
+
+  // Nothing: say what was searched and what the strongest cell there looked like.
+  const double r0 = hint ? hint->range_m - hint->range_tolerance_m : win.min_range_m;
+  const double r1 = hint ? hint->range_m + hint->range_tolerance_m : win.max_range_m;
+  const int k0 = std::clamp(static_cast<int>(std::ceil(r0 / s.range_bin_m)), 0, s.n - 1);
+  const int k1 = std::clamp(static_cast<int>(std::floor(r1 / s.range_bin_m)), 0, s.n - 1);
+  int bk = k0, bd = s.zd;
+  float bp = -1;
+  for (int k = k0; k <= k1; ++k) {
+    for (int d = 0; d < s.l; ++d) {
+      if (s.rd(k, d) > bp) {
+        bp = s.rd(k, d);
+        bk = k;
+        bd = d;
+      }
+    }
+  }
+  std::copy(s.rd.values.begin(), s.rd.values.end(), s.scratch.begin());
+  auto mid = s.scratch.begin() + static_cast<std::ptrdiff_t>(s.scratch.size() / 2);
+  std::nth_element(s.scratch.begin(), mid, s.scratch.end());
+  const double median = std::max(static_cast<double>(*mid), 1e-30);
+  std::string where;
+  if (hint) {
+    where = "near the hint " + fmt(hint->range_m) + " m +/- " + fmt(hint->range_tolerance_m) + " m";
+    if (hint->angle_deg) where += ", " + fmt(*hint->angle_deg, 1) + " deg +/- " + fmt(hint->angle_tolerance_deg, 1) + " deg";
+  } else {
+    where = "in range " + fmt(win.min_range_m) + "-" + fmt(win.max_range_m) + " m, angle " + fmt(win.min_angle_deg, 1) +
+            " to " + fmt(win.max_angle_deg, 1) + " deg";
+  }
+  std::string msg = "no CFAR detection " + where + " (" + std::to_string(s.dets.size()) + " detections elsewhere, Pfa " +
+                    [&] { std::ostringstream os; os << s.opt.cfar.pfa; return os.str(); }() + ")";
+  if (bp >= 0) {
+    msg += "; strongest cell there: " + fmt(bk * s.range_bin_m) + " m, " + fmt((bd - s.zd) * s.velocity_bin_mps) +
+           " m/s, " + fmt(10 * std::log10(std::max(static_cast<double>(bp), 1e-30) / median), 1) +
+           " dB above the RD-map median (CFAR needs about " +
+           fmt(10 * std::log10(s.cfar->threshold_factor(bk, bd) + 1e-30), 1) + " dB above its local mean)";
+  }
+  return fail(error_kind::no_target, msg);
+}
+
+frame_measurement frame_processor::measure(const target_cell& cell, const measure_options& mo) {
+  impl& s = *p_;
+  frame_measurement out;
+  int k = std::clamp(cell.range_bin, 0, s.n - 1);
+  int d = ((cell.doppler_bin % s.l) + s.l) % s.l;
+  const auto wrap = [&](int dd) { return ((dd % s.l) + s.l) % s.l; };
+
+  // Re-peak: the frame's maximum near the selected cell (a static target stays at zero Doppler).
+  {
+    const bool fixed_doppler = d == s.zd;
+    const int k_base = k, d_base = d;
+    float best = s.rd(k, d);
+    for (int dk = -mo.search_range_bins; dk <= mo.search_range_bins; ++dk) {
+      const int kk = k_base + dk;
+      if (kk < 0 || kk >= s.n) continue;
+      const int dspan = fixed_doppler ? 0 : std::min(mo.search_doppler_bins, (s.l - 1) / 2);
+      for (int dd = -dspan; dd <= dspan; ++dd) {
+        const int d2 = wrap(d_base + dd);
+        if (s.rd(kk, d2) > best) {
+          best = s.rd(kk, d2);
+          k = kk;
+          d = d2;
+        }
+      }
+    }
+  }
+  out.range_bin = k;
+  out.doppler_bin = d;
+
+  // Doppler: parabolic interpolation in dB across the neighbouring Doppler bins; a target in the
+  // zero-Doppler bin is static by definition of this processing (velocity 0).
+  double m_bins = 0;
+  if (d == s.zd) {
+    out.is_static = true;
+  } else if (s.l >= 3) {
+    const double a = 10 * std::log10(s.rd(k, wrap(d - 1)) + 1e-30);
+    const double b = 10 * std::log10(s.rd(k, d) + 1e-30);
+    const double c = 10 * std::log10(s.rd(k, wrap(d + 1)) + 1e-30);
+    const double den = a - 2 * b + c;
+    m_bins = (d - s.zd) + (den < 0 ? std::clamp(0.5 * (a - c) / den, -0.5, 0.5) : 0.0);
+  } else {
+    m_bins = d - s.zd;
+  }
+  out.doppler_bin_frac = s.zd + m_bins;
+  out.velocity_mps = m_bins * s.velocity_bin_mps;
+
+  // The Doppler-filtered, background-subtracted, windowed chirp of each channel at this Doppler
+  // bin, z_v = IDFT_N of its row of the RD cube (so its DTFT at an integer bin is exactly the RD
+  // cell), then Σ_v of its autocorrelation (zero-padded to 2N: no circular wrap of the lags).
+  const float inv_n = 1.0f / static_cast<float>(s.n);
+  for (int ch = 0; ch < s.v; ++ch) {
+    for (int i = 0; i < s.n; ++i) {
+      s.z_in[static_cast<std::size_t>(ch) * s.n + i] = s.doppler[s.dop_index(ch, i, d)] * inv_n;
+    }
+  }
+  fftwf_execute(s.z_plan);
+  for (int ch = 0; ch < s.v; ++ch) {
+    std::copy_n(s.z_time.data() + static_cast<std::size_t>(ch) * s.n, s.n, s.z_pad.data() + static_cast<std::size_t>(ch) * 2 * s.n);
+  }
+  fftwf_execute(s.z_pad_plan);
+  const int n2 = 2 * s.n;
+  for (int f = 0; f < n2; ++f) {
+    float acc = 0;
+    for (int ch = 0; ch < s.v; ++ch) acc += norm2(s.z_pad_f[static_cast<std::size_t>(ch) * n2 + f]);
+    s.ac_in[static_cast<std::size_t>(f)] = cfloat(acc, 0.0f);
+  }
+  fftwf_execute(s.ac_plan);
+  for (int lag = 0; lag < s.n; ++lag) {
+    s.rho[static_cast<std::size_t>(lag)] = std::complex<double>(s.ac_out[static_cast<std::size_t>(lag)]) / static_cast<double>(n2);
+  }
+  // Sub-bin range: the power is unimodal within ±1 bin of the integer peak (Hann main lobe ±2).
+  double p_best = 0;
+  const double kf = maximize_golden_section([&](double x) { return s.dtft_power(x); }, k - 1.0, k + 1.0,
+                                            std::max(mo.range_tolerance_bins, 1e-7), &p_best);
+  out.range_bin_frac = kf;
+  out.range_m = kf * s.range_bin_m;
+  out.peak_power = p_best;
+
+  // Noise: mean of RD cells away from zero Doppler, from every above-threshold cell and from the
+  // target, each with the CFAR guard region around it.
+  const int gr = s.cfar->guard_rows(), gc = s.cfar->guard_cols();
+  std::copy(s.base_mask.begin(), s.base_mask.end(), s.mask.begin());
+  std::fill(s.row_excl.begin(), s.row_excl.end(), 0);
+  const auto exclude = [&](int r, int c) {
+    for (int rr = std::max(0, r - gr); rr <= std::min(s.n - 1, r + gr); ++rr) {
+      s.row_excl[static_cast<std::size_t>(rr)] = 1;
+      for (int dc = -gc; dc <= gc; ++dc) s.mask[static_cast<std::size_t>(rr) * s.l + wrap(c + dc)] = 0.0f;
+    }
+  };
+  for (const auto& c : s.cfar->raw_detections()) exclude(c.row, c.col);
+  exclude(k, d);
+  // The median of the allowed cells, scaled to the Gamma(looks) mean: unlike the mean it ignores
+  // the few rows a strong target leaks into below the CFAR threshold (residual Doppler spread
+  // of a "static" object, phase noise), which otherwise raise the floor in proportion to the
+  // target and compress high SNRs.
+  int count = 0;
+  for (std::size_t i = 0; i < s.mask.size(); ++i) {
+    if (s.mask[i] != 0.0f) s.scratch[static_cast<std::size_t>(count++)] = s.rd.values[i];
+  }
+  if (count >= 64) {
+    auto mid = s.scratch.begin() + count / 2;
+    std::nth_element(s.scratch.begin(), mid, s.scratch.begin() + count);
+    out.noise_power = *mid * s.median_to_mean;
+    out.noise_cells = count;
+  } else {
+    // Few Doppler bins (e.g. one chirp per frame): zero-Doppler range cells away from every
+    // detection, with a median (robust to the objects there) scaled to the Gamma(looks) mean.
+    int nc = 0;
+    for (int r = s.noise_row0; r <= s.noise_row1; ++r) {
+      if (!s.row_excl[static_cast<std::size_t>(r)]) s.scratch[static_cast<std::size_t>(nc++)] = s.rd(r, s.zd);
+    }
+    if (nc == 0) {  // nothing left: the whole map's median, the least bad estimate
+      std::copy(s.rd.values.begin(), s.rd.values.end(), s.scratch.begin());
+      nc = static_cast<int>(s.rd.values.size());
+    }
+    auto mid = s.scratch.begin() + nc / 2;
+    std::nth_element(s.scratch.begin(), mid, s.scratch.begin() + nc);
+    out.noise_power = *mid * s.median_to_mean;
+    out.noise_cells = nc;
+    out.noise_fallback = true;
+  }
+  out.snr_linear = out.noise_power > 0 ? out.peak_power / out.noise_power : std::numeric_limits<double>::infinity();
+  out.snr_db = 10 * std::log10(out.snr_linear);
+
+  // Angle: one snapshot per loop at the fractional range bin (exact DTFT per azimuth channel),
+  // background-subtracted and TDM-compensated with the target's Doppler.
+  const std::size_t na = s.az.size();
+  if (na >= 2) {
+    s.fill_kernel(kf);
+    s.fill_slot_comp(m_bins);
+    const Eigen::Map<const Eigen::VectorXcf> kv(s.kernel.data(), s.n);
+    const auto dot = [&](const cfloat* x) {  // Σ x·kernel (no conjugation), vectorised by Eigen
+      return cfloat((Eigen::Map<const Eigen::VectorXcf>(x, s.n).array() * kv.array()).sum());
+    };
+    for (std::size_t i = 0; i < na; ++i) {
+      s.bg_k[i] = s.has_bg ? dot(s.bg_time.data() + static_cast<std::size_t>(s.az[i]) * s.n) : cfloat{};
+    }
+    for (int lp = 0; lp < s.l; ++lp) {
+      for (std::size_t i = 0; i < na; ++i) {
+        const int ch = s.az[i];
+        const cfloat y = dot(s.windowed.data() + (static_cast<std::size_t>(ch) * s.l + lp) * s.n) - s.bg_k[i];
+        s.snap[static_cast<std::size_t>(lp) * na + i] = cmul(y, s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])]);
+      }
+    }
+    const Eigen::Map<const snapshot_matrix> y(s.snap.data(), static_cast<Eigen::Index>(na), s.l);
+    array_matrix r;
+    if (sample_covariance(y, true, r)) {
+      auto capon = spatial_spectrum::create(s.az_array, r, doa_method::capon, s.opt.capon_loading);
+      auto bart = spatial_spectrum::create(s.az_array, r, doa_method::bartlett, 0.0);
+      if (capon && bart) {
+        const auto ec = estimate_doa(*capon, mo.doa);
+        const auto eb = estimate_doa(*bart, mo.doa);
+        out.angle_capon_deg = ec.angle_deg;
+        out.angle_bartlett_deg = eb.angle_deg;
+        const bool use_capon = mo.angle_method == doa_method::capon;
+        out.angle_deg = use_capon ? ec.angle_deg : eb.angle_deg;
+        out.angle_at_search_edge = use_capon ? ec.at_search_edge : eb.at_search_edge;
+        out.angle_valid = true;
+      }
+    }
+  }
+  return out;
+}
+
+void frame_processor::compute_ra_map(std::optional<int> doppler_bin) {
+  impl& s = *p_;
+  const int d = doppler_bin ? ((*doppler_bin % s.l) + s.l) % s.l : s.zd;
+  const std::size_t na = s.az.size();
+  const int cols = s.ra.cols;
+  if (na < 2 || s.ra_bins.empty()) {
+    // No aperture: the single column is the channel-summed power at this Doppler bin.
+    for (int k = 0; k < s.n; ++k) s.ra.values[static_cast<std::size_t>(k)] = s.rd(k, d);
+    return;
+  }
+  s.fill_slot_comp(d - s.zd);
+  if (!s.opt.capon_ra_map) {
+    const float inv = 1.0f / static_cast<float>(na * na);
+    for (int k = 0; k < s.n; ++k) {
+      cfloat* row = s.ra_in.data() + static_cast<std::size_t>(k) * s.m;
+      for (std::size_t i = 0; i < na; ++i) {
+        const int ch = s.az[i];
+        row[s.az_index[i]] = cmul(s.doppler[s.dop_index(ch, k, d)], s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])]);
+      }
+    }
+    fftwf_execute(s.ra_plan);
+    for (int k = 0; k < s.n; ++k) {
+      const cfloat* row = s.ra_out.data() + static_cast<std::size_t>(k) * s.m;
+      float* out = s.ra.values.data() + static_cast<std::size_t>(k) * cols;
+      for (int c = 0; c < cols; ++c) out[c] = norm2(row[s.ra_bins[static_cast<std::size_t>(c)]]) * inv;
+    }
+    return;
+  }
+  // Capon per range bin from the per-loop range spectra (background-subtracted, TDM-compensated).
+  for (int k = 0; k < s.n; ++k) {
+    for (int lp = 0; lp < s.l; ++lp) {
+      for (std::size_t i = 0; i < na; ++i) {
+        const int ch = s.az[i];
+        cfloat y = s.range[(static_cast<std::size_t>(ch) * s.l + lp) * s.n + k];
+        if (s.has_bg) y -= s.bg_spec[static_cast<std::size_t>(ch) * s.n + k];
+        s.snap[static_cast<std::size_t>(lp) * na + i] = cmul(y, s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])]);
+      }
+    }
+    const Eigen::Map<const snapshot_matrix> y(s.snap.data(), static_cast<Eigen::Index>(na), s.l);
+    array_matrix r;
+    float* out = s.ra.values.data() + static_cast<std::size_t>(k) * cols;
+    auto spec = sample_covariance(y, true, r)
+                    ? spatial_spectrum::create(s.az_array, r, doa_method::capon, s.opt.capon_loading)
+                    : result<spatial_spectrum>(tl::unexpect, error{});
+    for (int c = 0; c < cols; ++c) {
+      out[c] = spec ? static_cast<float>(spec->power(s.angle_axis[static_cast<std::size_t>(c)])) : 0.0f;
+    }
+  }
+}
+
+const power_map& frame_processor::rd_map() const { return p_->rd; }
+const power_map& frame_processor::ra_map() const { return p_->ra; }
+std::span<const detection> frame_processor::detections() const { return p_->dets; }
+bool frame_processor::detections_overflowed() const { return p_->cfar->overflowed(); }
+std::span<const double> frame_processor::range_axis_m() const { return p_->range_axis; }
+std::span<const double> frame_processor::velocity_axis_mps() const { return p_->velocity_axis; }
+std::span<const double> frame_processor::angle_axis_deg() const { return p_->angle_axis; }
+int frame_processor::zero_doppler_bin() const { return p_->zd; }
+float frame_processor::peak_adc_amplitude() const { return p_->peak_adc; }
+const linear_array& frame_processor::azimuth() const { return p_->az_array; }
+const cfar_detector& frame_processor::cfar() const { return *p_->cfar; }
+const processing_options& frame_processor::options() const { return p_->opt; }
+window_gains frame_processor::range_window_gains() const { return p_->rg; }
+window_gains frame_processor::doppler_window_gains() const { return p_->dg; }
+int frame_processor::num_samples() const { return p_->n; }
+int frame_processor::num_loops() const { return p_->l; }
+int frame_processor::num_channels() const { return p_->v; }
+
+bool frame_processor::angle_near_edge(double a, const target_window& w, double margin, double fov) {
+  return a - w.min_angle_deg < margin || w.max_angle_deg - a < margin || std::fabs(a) > fov - margin;
+}
+
+}  // namespace llmaterial::dsp

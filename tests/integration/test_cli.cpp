@@ -1,0 +1,167 @@
+// The `llmaterial` binary as a user runs it: bad input gives exit code 2 and one clear line on
+// stderr that says what and where — no stack trace, no crash, no hang.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct run_result {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+// Runs the CLI with a shell command line; stdout and stderr captured separately.
+run_result run_cli(const std::string& args) {
+  static int counter = 0;
+  const fs::path err_file = fs::temp_directory_path() / ("llmaterial-cli-err-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  const std::string cmd = "timeout 120 " + std::string(LLMATERIAL_CLI) + " " + args + " 2>" + err_file.string();
+  run_result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_file);
+  std::ostringstream os;
+  os << e.rdbuf();
+  r.err = os.str();
+  fs::remove(err_file);
+  return r;
+}
+
+fs::path workdir() {
+  static const fs::path d = [] {
+    fs::path p = fs::temp_directory_path() / ("llmaterial-cli-" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    fs::create_directories(p);
+    return p;
+  }();
+  return d;
+}
+
+void write(const fs::path& p, const std::string& s) {
+  std::ofstream f(p, std::ios::binary);
+  f << s;
+}
+
+const std::string paper_cfg = std::string(LLMATERIAL_SOURCE_DIR) + "/config/iwr6843isk_paper.cfg";
+
+// One line, prefixed, naming `needle`.
+void expect_one_clear_line(const run_result& r, const std::string& needle, int code = 2) {
+  EXPECT_EQ(r.exit_code, code) << r.err;
+  EXPECT_EQ(r.err.rfind("llmaterial: error: ", 0), 0u) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_NE(r.err.find(needle), std::string::npos) << r.err;
+}
+
+}  // namespace
+
+TEST(Cli, EmptyCaptureFile) {
+  write(workdir() / "empty.bin", "");
+  expect_one_clear_line(run_cli("analyze " + (workdir() / "empty.bin").string() + " --cfg " + paper_cfg), "empty (0 bytes)");
+}
+
+TEST(Cli, MissingCaptureFile) {
+  expect_one_clear_line(run_cli("analyze /nonexistent/x.bin --cfg " + paper_cfg), "/nonexistent/x.bin: no such file");
+}
+
+TEST(Cli, CaptureShorterThanOneFrame) {
+  write(workdir() / "short.bin", std::string(1000, '\x01'));
+  expect_one_clear_line(run_cli("analyze " + (workdir() / "short.bin").string() + " --cfg " + paper_cfg), "393216");
+}
+
+TEST(Cli, GarbageConfig) {
+  write(workdir() / "garbage.cfg", "this is not\na radar config 1 2 3\n");
+  write(workdir() / "frame.bin", std::string(393216, '\0'));
+  const auto r = run_cli("analyze " + (workdir() / "frame.bin").string() + " --cfg " + (workdir() / "garbage.cfg").string());
+  expect_one_clear_line(r, "garbage.cfg");
+}
+
+TEST(Cli, BinaryFileGivenAsConfig) {
+  write(workdir() / "frame.bin", std::string(393216, '\0'));
+  const auto f = (workdir() / "frame.bin").string();
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + f), "not a text .cfg");
+}
+
+TEST(Cli, NanAndNegativeGeometry) {
+  write(workdir() / "frame.bin", std::string(393216, '\0'));
+  const auto f = (workdir() / "frame.bin").string();
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg +
+                                " --geometry '{\"shape\":\"cylinder\",\"radius_m\":-0.03,\"height_m\":0.1}'"),
+                        "radius_m");
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg +
+                                " --geometry '{\"shape\":\"sphere\",\"radius_m\":NaN}'"),
+                        "not valid JSON");
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{\"shape\":\"cone\",\"radius_m\":1}'"),
+                        "not one of sphere, cylinder, plate, box");
+}
+
+TEST(Cli, AllZeroCaptureHasNoTarget) {
+  write(workdir() / "zeros.bin", std::string(2 * 393216, '\0'));
+  const auto r = run_cli("analyze " + (workdir() / "zeros.bin").string() + " --cfg " + paper_cfg);
+  expect_one_clear_line(r, "zeros.bin", 3);
+}
+
+TEST(Cli, CalibrationMismatchIsRefused) {
+  const fs::path d = workdir() / "mismatch";
+  auto sim = run_cli("simulate --preset calibration --out " + d.string());
+  ASSERT_EQ(sim.exit_code, 0) << sim.err;
+  // The sphere capture is in the single-capture layout of write_object_dataset: calibration/sphere.bin.
+  auto cal = run_cli("calibrate " + (d / "calibration" / "sphere.bin").string() + " --cfg " + (d / "radar.cfg").string() +
+                     " --background " + (d / "background.bin").string() + " --sphere-diameter-m 0.063 --out " +
+                     (d / "cal.json").string());
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  // Same capture bytes, but a config with another RX gain: the RF chain differs.
+  std::ifstream in(d / "radar.cfg");
+  std::ostringstream os;
+  os << in.rdbuf();
+  std::string text = os.str();
+  const auto pos = text.find(" 0 0 158");
+  ASSERT_NE(pos, std::string::npos);
+  text.replace(pos, 8, " 0 0 30 ");
+  write(d / "other.cfg", text);
+  const auto r = run_cli("analyze " + (d / "calibration" / "sphere.bin").string() + " --cfg " + (d / "other.cfg").string() +
+                         " --calibration " + (d / "cal.json").string());
+  expect_one_clear_line(r, "rx_gain=158");
+}
+
+TEST(Cli, AnalyzeJsonHasTheContractKeys) {
+  const fs::path d = workdir() / "contract";
+  ASSERT_EQ(run_cli("simulate --preset calibration --out " + d.string()).exit_code, 0);
+  const auto cal = run_cli("calibrate " + (d / "calibration" / "sphere.bin").string() + " --cfg " + (d / "radar.cfg").string() +
+                           " --background " + (d / "background.bin").string() +
+                           " --sphere-diameter-m 0.063 --out " + (d / "cal.json").string());
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  const auto r = run_cli("analyze " + (d / "objects" / "calibration_sphere" / "capture.bin").string() + " --cfg " +
+                         (d / "radar.cfg").string() + " --background " + (d / "background.bin").string() +
+                         " --calibration " + (d / "cal.json").string() +
+                         " --geometry '{\"shape\":\"sphere\",\"radius_m\":0.0315}' --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  for (const char* k : {"capture", "parameters", "uncertainty", "flags"}) EXPECT_TRUE(j.contains(k)) << k;
+  for (const char* k : {"range_m", "velocity_mps", "angle_deg", "snr_db", "rcs_m2", "reflection_coefficient",
+                        "fresnel_coefficient", "relative_permittivity"}) {
+    EXPECT_TRUE(j["parameters"].contains(k)) << k;
+    EXPECT_TRUE(j["uncertainty"].contains(k)) << k;
+  }
+  // A metal sphere measured against its own calibration: conductor-like, Γ_f ≈ 1.
+  EXPECT_TRUE(j["flags"]["conductor_like"].get<bool>());
+  EXPECT_NEAR(j["parameters"]["fresnel_coefficient"].get<double>(), 1.0, 0.12);
+  EXPECT_TRUE(j["parameters"]["relative_permittivity"].is_null());
+}

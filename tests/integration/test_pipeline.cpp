@@ -1,0 +1,200 @@
+// End to end on simulated captures (every layout) and on the real captures: the accuracy targets
+// of the DSP issue — range within 1 cm, angle within 1°, RCS within 1 dB of the simulator's truth,
+// ε within 15 % on thick dielectrics with geometry hints at 0.4–1.8 m.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+#include <unistd.h>
+
+#include "llmaterial/server/json_shapes.hpp"
+#include "llmaterial/server/pipeline.hpp"
+#include "llmaterial/server/scene_json.hpp"
+
+namespace fs = std::filesystem;
+using namespace llmaterial;
+using namespace llmaterial::server;
+using nlohmann::json;
+
+namespace {
+
+fs::path fresh_dir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("llmaterial-it-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+struct layout_case {
+  const char* name;
+  dsp::lane_layout lanes;
+  dsp::iq_order iq;
+};
+
+// Simulates a preset per object, calibrates with the sphere and analyses every object.
+struct dataset_run {
+  fs::path dir;
+  dataset_summary summary;
+  dsp::calibration cal;
+  std::map<std::string, analysis> results;
+};
+
+dataset_run run_preset(const std::string& preset, const layout_case& lc) {
+  dataset_run run;
+  run.dir = fresh_dir(preset + "-" + lc.name);
+  auto spec = preset_scene(preset);
+  EXPECT_TRUE(spec) << spec.error();
+  write_options w;
+  w.lanes = lc.lanes;
+  w.iq = lc.iq;
+  auto ds = write_object_dataset(*spec, run.dir, w);
+  EXPECT_TRUE(ds) << ds.error();
+  run.summary = *ds;
+
+  capture_request cal_req;
+  cal_req.capture = run.dir / "calibration" / "sphere.bin";
+  cal_req.cfg = run.dir / "radar.cfg";
+  cal_req.background = run.dir / "background.bin";
+  if (lc.lanes == dsp::lane_layout::delaned) cal_req.layout.lanes = dsp::lane_layout::delaned;
+  auto cal = calibrate(cal_req, 0.063);
+  EXPECT_TRUE(cal) << cal.error().message;
+  run.cal = *cal;
+  const fs::path cal_path = run.dir / "calibration.json";
+  EXPECT_TRUE(save_calibration(*cal, cal_path));
+
+  for (const auto& c : ds->captures) {
+    analyze_request req;
+    static_cast<capture_request&>(req) = cal_req;
+    req.capture = run.dir / c.capture;
+    req.calibration = cal_path;
+    auto g = geometry_from_text_or_file((run.dir / c.geometry).string());
+    EXPECT_TRUE(g) << g.error();
+    req.geometry = *g;
+    auto a = analyze(req);
+    EXPECT_TRUE(a) << c.name << ": " << a.error().message;
+    if (a) run.results.emplace(c.name, std::move(*a));
+  }
+  return run;
+}
+
+double truth_of(const dataset_run& run, const std::string& name, const char* key) {
+  for (const auto& c : run.summary.captures)
+    if (c.name == name) return c.truth.at(key).get<double>();
+  ADD_FAILURE() << "no truth for " << name;
+  return 0;
+}
+
+}  // namespace
+
+class ThickDielectrics : public ::testing::TestWithParam<layout_case> {};
+
+TEST_P(ThickDielectrics, MeetsAccuracyTargets) {
+  const auto run = run_preset("thick", GetParam());
+  ASSERT_EQ(run.results.size(), run.summary.captures.size());
+  for (const auto& [name, a] : run.results) {
+    SCOPED_TRACE(name);
+    const json& p = a.json.at("parameters");
+    EXPECT_NEAR(p.at("range_m").get<double>(), truth_of(run, name, "range_m"), 0.01);
+    EXPECT_NEAR(p.at("angle_deg").get<double>(), truth_of(run, name, "angle_deg"), 1.0);
+    ASSERT_TRUE(p.at("rcs_m2").is_number());
+    const double rcs_db = 10 * std::log10(p.at("rcs_m2").get<double>() / truth_of(run, name, "rcs_m2"));
+    EXPECT_LT(std::fabs(rcs_db), 1.0) << "RCS off by " << rcs_db << " dB";
+    ASSERT_TRUE(p.at("relative_permittivity").is_number()) << a.json.dump(2);
+    const double eps = p.at("relative_permittivity").get<double>();
+    const double eps_true = truth_of(run, name, "relative_permittivity");
+    EXPECT_NEAR(eps / eps_true, 1.0, 0.15) << "eps " << eps << " truth " << eps_true;
+    EXPECT_EQ(a.json.at("flags").at("normalization"), "geometry");
+    EXPECT_FALSE(a.json.at("flags").at("conductor_like").get<bool>());
+    // The 68 % interval must be an interval around the value.
+    const json& iv = a.json.at("uncertainty").at("relative_permittivity");
+    EXPECT_LE(iv.at(0).get<double>(), eps);
+    if (iv.at(1).is_number()) EXPECT_GE(iv.at(1).get<double>(), eps);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Layouts, ThickDielectrics,
+                         ::testing::Values(layout_case{"raw_qfirst", dsp::lane_layout::raw, dsp::iq_order::q_first},
+                                           layout_case{"raw_ifirst", dsp::lane_layout::raw, dsp::iq_order::i_first},
+                                           layout_case{"delaned_qfirst", dsp::lane_layout::delaned, dsp::iq_order::q_first},
+                                           layout_case{"delaned_ifirst", dsp::lane_layout::delaned, dsp::iq_order::i_first}),
+                         [](const auto& info) { return std::string(info.param.name); });
+
+TEST(PaperPreset, MetalsAreConductorLikeAndGeometryHolds) {
+  const auto run = run_preset("paper", {"raw_qfirst", dsp::lane_layout::raw, dsp::iq_order::q_first});
+  ASSERT_EQ(run.results.size(), 7u);
+  for (const auto& [name, a] : run.results) {
+    SCOPED_TRACE(name);
+    const json& p = a.json.at("parameters");
+    EXPECT_NEAR(p.at("range_m").get<double>(), truth_of(run, name, "range_m"), 0.01);
+    EXPECT_NEAR(p.at("angle_deg").get<double>(), truth_of(run, name, "angle_deg"), 1.0);
+    const double rcs_db = 10 * std::log10(p.at("rcs_m2").get<double>() / truth_of(run, name, "rcs_m2"));
+    EXPECT_LT(std::fabs(rcs_db), 1.0) << "RCS off by " << rcs_db << " dB";
+    const bool metal = name.rfind("metal", 0) == 0;
+    EXPECT_EQ(a.json.at("flags").at("conductor_like").get<bool>(), metal);
+    EXPECT_EQ(p.at("relative_permittivity").is_null(), metal);
+  }
+}
+
+TEST(RealCaptures, MmrobotPeakAtOnePointEightSix) {
+  const fs::path real = fs::path(LLMATERIAL_SHARED_DIR) / "data" / "real";
+  if (!fs::exists(real / "mmrobot_iwr1443_static_50frames.bin")) GTEST_SKIP() << "no real captures in " << real;
+  analyze_request req;
+  req.capture = real / "mmrobot_iwr1443_static_50frames.bin";
+  req.cfg = real / "mmrobot_iwr1443.cfg";
+  req.layout.auto_detect = true;
+  auto a = analyze(req);
+  ASSERT_TRUE(a) << a.error().message;
+  // README: strongest return at range bin 19 = 1.86 m (0.0976 m per bin).
+  EXPECT_NEAR(a->json["parameters"]["range_m"].get<double>(), 1.86, 0.05);
+  EXPECT_EQ(a->json["capture"]["layout"]["name"], "raw/i-first/2-lane/interleaved");
+  EXPECT_TRUE(a->json["capture"]["layout_detection"]["confident"].get<bool>());
+  EXPECT_EQ(a->json["capture"]["frames"], 50);
+  EXPECT_FALSE(a->json["flags"]["calibrated"].get<bool>());
+  EXPECT_TRUE(a->json["parameters"]["rcs_m2"].is_null());
+}
+
+TEST(RealCaptures, Awr16xxTruncatedTailIsReported) {
+  const fs::path real = fs::path(LLMATERIAL_SHARED_DIR) / "data" / "real";
+  if (!fs::exists(real / "uw_awr16xx_static_8frames.bin")) GTEST_SKIP() << "no real captures in " << real;
+  analyze_request req;
+  req.capture = real / "uw_awr16xx_static_8frames.bin";
+  req.cfg = real / "uw_awr16xx.cfg";
+  req.window.min_range_m = 0.5;  // bin 29 lies at 29 × 0.117 m with the placeholder profile
+  auto a = analyze(req);
+  ASSERT_TRUE(a) << a.error().message;
+  EXPECT_EQ(a->json["capture"]["frames"], 7);
+  EXPECT_GT(a->json["capture"]["dropped_bytes"].get<std::size_t>(), 0u);
+  EXPECT_TRUE(a->json["capture"]["truncated_chirp"].get<bool>());
+  ASSERT_FALSE(a->json["capture"]["warnings"].empty());
+}
+
+TEST(Maps, WritesPngNpyCsv) {
+  const auto dir = fresh_dir("maps");
+  auto spec = preset_scene("calibration");
+  ASSERT_TRUE(spec);
+  auto ds = write_dataset(*spec, dir);
+  ASSERT_TRUE(ds) << ds.error();
+  analyze_request req;
+  req.capture = dir / "capture.bin";
+  req.cfg = dir / "radar.cfg";
+  req.background = dir / "background.bin";
+  req.maps_dir = dir / "maps";
+  auto a = analyze(req);
+  ASSERT_TRUE(a) << a.error().message;
+  for (const char* f : {"rd_map.png", "rd_map.npy", "rd_map.csv", "ra_map.png", "ra_map.npy", "ra_map.csv"}) {
+    ASSERT_TRUE(fs::exists(dir / "maps" / f)) << f;
+    EXPECT_GT(fs::file_size(dir / "maps" / f), 100u) << f;
+  }
+  // PNG signature and an .npy header with the RD map's shape (256 range bins × 32 Doppler bins).
+  std::ifstream png(dir / "maps" / "rd_map.png", std::ios::binary);
+  char sig[8];
+  png.read(sig, 8);
+  EXPECT_EQ(std::string(sig + 1, 3), "PNG");
+  std::ifstream npy(dir / "maps" / "rd_map.npy", std::ios::binary);
+  std::string head(128, '\0');
+  npy.read(head.data(), 128);
+  EXPECT_NE(head.find("(256, 32)"), std::string::npos) << head;
+}
