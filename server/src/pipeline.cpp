@@ -367,6 +367,7 @@ std::string format_table(const analysis& a) {
   const auto& cap = a.json["capture"];
   os << "capture " << cap["file"].get<std::string>() << ": " << cap["frames"].get<std::size_t>() << " frames, layout "
      << cap["layout"]["name"].get<std::string>() << ", normalization " << dsp::to_string(e.flags.normalization) << "\n";
+  if (cap.contains("layout_detection")) os << "layout check: " << cap["layout_detection"]["verdict"].get<std::string>() << "\n";
   os << "  " << std::left << std::setw(24) << "parameter" << std::setw(7) << "unit" << std::setw(12) << "value"
      << "68 % interval\n";
   row("range", "m", e.range_m, e.range_iv, 4);

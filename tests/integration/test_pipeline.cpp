@@ -10,6 +10,7 @@
 
 #include <unistd.h>
 
+#include "llmaterial/server/files.hpp"
 #include "llmaterial/server/json_shapes.hpp"
 #include "llmaterial/server/pipeline.hpp"
 #include "llmaterial/server/scene_json.hpp"
@@ -197,4 +198,78 @@ TEST(Maps, WritesPngNpyCsv) {
   std::string head(128, '\0');
   npy.read(head.data(), 128);
   EXPECT_NE(head.find("(256, 32)"), std::string::npos) << head;
+}
+
+TEST(Layouts, InterleavedAndFourLaneCapturesMeasureTheSame) {
+  // The simulator writes per-RX blocks; re-encode the same samples channel-interleaved on 2 and on
+  // 4 lanes (xWR14xx styles, cfg adcbufCfg ChanInterleave = 0) and check the pipeline measures
+  // identical parameters, with a calibration recorded in the block layout (the fingerprint
+  // excludes the byte layout, conventions.md §6).
+  const auto dir = fresh_dir("interleaved");
+  auto spec = preset_scene("thick");
+  ASSERT_TRUE(spec);
+  spec->scene.objects.resize(1);  // the glass block
+  auto ds = write_object_dataset(*spec, dir);
+  ASSERT_TRUE(ds) << ds.error();
+  capture_request cal_req;
+  cal_req.capture = dir / "calibration" / "sphere.bin";
+  cal_req.cfg = dir / "radar.cfg";
+  cal_req.background = dir / "background.bin";
+  auto cal = calibrate(cal_req, 0.063);
+  ASSERT_TRUE(cal) << cal.error().message;
+  ASSERT_TRUE(save_calibration(*cal, dir / "cal.json"));
+
+  auto cfg = load_config(dir / "radar.cfg");
+  ASSERT_TRUE(cfg);
+  std::string text = *read_text_file(dir / "radar.cfg");
+  const auto pos = text.find("adcbufCfg -1 0 1 1 1");
+  ASSERT_NE(pos, std::string::npos) << text;
+  text.replace(pos, 20, "adcbufCfg -1 0 1 0 1");
+  std::ofstream(dir / "interleaved.cfg") << text;
+  auto icfg = load_config(dir / "interleaved.cfg");
+  ASSERT_TRUE(icfg) << icfg.error().message;
+
+  analyze_request base;
+  static_cast<capture_request&>(base) = cal_req;
+  base.capture = dir / ds->captures[0].capture;
+  base.calibration = dir / "cal.json";
+  base.geometry = *geometry_from_text_or_file((dir / ds->captures[0].geometry).string());
+  auto ref = analyze(base);
+  ASSERT_TRUE(ref) << ref.error().message;
+
+  for (int lanes : {2, 4}) {
+    SCOPED_TRACE(lanes);
+    dsp::capture_layout l = dsp::default_layout(*icfg);
+    l.num_lanes = lanes;
+    ASSERT_TRUE(l.interleaved);
+    const std::string tag = std::to_string(lanes);
+    for (const auto& [src, dst] : {std::pair{base.capture, dir / ("scene_il" + tag + ".bin")},
+                                   std::pair{*base.background, dir / ("bg_il" + tag + ".bin")}}) {
+      auto cap = load_capture(src, *cfg, {});
+      ASSERT_TRUE(cap) << cap.error().message;
+      const auto bytes = dsp::encode_capture(cap->decoded.cube, *icfg, l);
+      ASSERT_EQ(bytes.size(), cap->decoded.cube.frames * icfg->derived.bytes_per_frame);
+      ASSERT_TRUE(write_file_atomic(dst, bytes.data(), bytes.size()));
+    }
+    analyze_request req = base;
+    req.cfg = dir / "interleaved.cfg";
+    req.capture = dir / ("scene_il" + tag + ".bin");
+    req.background = dir / ("bg_il" + tag + ".bin");
+    req.layout.num_lanes = lanes;
+    auto a = analyze(req);
+    ASSERT_TRUE(a) << a.error().message;
+    EXPECT_TRUE(a->json["capture"]["layout"]["interleaved"].get<bool>());
+    for (const char* k : {"range_m", "angle_deg", "snr_db", "rcs_m2", "fresnel_coefficient", "relative_permittivity"}) {
+      const double want = ref->json["parameters"][k].get<double>();
+      EXPECT_NEAR(a->json["parameters"][k].get<double>(), want, 1e-6 * std::max(1.0, std::fabs(want))) << k;
+    }
+    // And the self-check finds the interleaving on its own.
+    analyze_request autodetect = req;
+    autodetect.layout = {};
+    autodetect.layout.auto_detect = true;
+    auto b = analyze(autodetect);
+    ASSERT_TRUE(b) << b.error().message;
+    EXPECT_EQ(b->json["capture"]["layout"]["num_lanes"], lanes);
+    EXPECT_TRUE(b->json["capture"]["layout"]["interleaved"].get<bool>());
+  }
 }
