@@ -28,12 +28,16 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(ZLIB REQUIRED)
+pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
+pkg_check_modules(POPPLER_CPP REQUIRED IMPORTED_TARGET poppler-cpp)
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
 find_package(Threads REQUIRED)
 
 # Where tests find the real captures of ../shared/data/real (never copied into the repository).
 set(LLMATERIAL_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "The shared reference folder")
 
 add_subdirectory(dsp)
+add_subdirectory(rag)
 add_subdirectory(server)
 
 if(LLMATERIAL_BUILD_TESTS)

@@ -4,3 +4,8 @@ if(BENCH_SOURCES)
   target_link_libraries(llmaterial_bench PRIVATE llmaterial_dsp benchmark::benchmark)
   target_compile_options(llmaterial_bench PRIVATE -O3)
 endif()
+
+# Knowledge-base benchmarks (ingest, hybrid query, built-in identification): a separate binary.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/rag/CMakeLists.txt)
+  add_subdirectory(rag)
+endif()

@@ -112,9 +112,9 @@ fixture& shared() {
 }
 
 frame_measurement run_chain(fixture& f) {
-  auto clipped = decode_frame(f.frame_bytes, f.cfg, f.layout, f.frame);
+  // decode_frame + process in one pass over the bytes (frame_processor::process_capture).
+  auto clipped = f.fp.process_capture(f.frame_bytes, f.layout);
   if (!clipped) std::abort();
-  if (!f.fp.process(f.frame)) std::abort();
   auto cell = f.fp.select_target(target_window{});
   if (!cell) std::abort();
   auto m = f.fp.measure(*cell);
@@ -133,6 +133,7 @@ void BM_FullChain(benchmark::State& state) {
 }
 BENCHMARK(BM_FullChain)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
+// decode_frame alone (the full chain fuses it into process_capture; shown for reference).
 void BM_Decode(benchmark::State& state) {
   auto& f = shared();
   for (auto _ : state) {
@@ -142,7 +143,18 @@ void BM_Decode(benchmark::State& state) {
 }
 BENCHMARK(BM_Decode)->Unit(benchmark::kMicrosecond);
 
-// Range FFT + background + Doppler FFT + RD map + CFAR (+ detection angles).
+// Decode + range FFT + background + Doppler FFT + RD map + CFAR (+ detection angles): the
+// process_capture call of the full chain.
+void BM_DecodeAndProcess(benchmark::State& state) {
+  auto& f = shared();
+  for (auto _ : state) {
+    auto r = f.fp.process_capture(f.frame_bytes, f.layout);
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_DecodeAndProcess)->Unit(benchmark::kMicrosecond);
+
+// The same on an already decoded frame (process(), as pipeline.cpp calls it).
 void BM_Process(benchmark::State& state) {
   auto& f = shared();
   (void)decode_frame(f.frame_bytes, f.cfg, f.layout, f.frame);

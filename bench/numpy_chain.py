@@ -336,21 +336,23 @@ def main():
     chain = Chain(cfg, bg_cube)
     for _ in range(5):
         res = chain.frame(buf)
-    times = []
+    times, cpu = [], []
     for _ in range(args.frames):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         res = chain.frame(buf)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)  # this thread's CPU time: robust to time-slicing
     ms = np.array(times) * 1e3
+    cpu_ms = np.array(cpu) * 1e3
     if args.json:
-        print(json.dumps(dict(mean_ms=float(ms.mean()), median_ms=float(np.median(ms)), frames=args.frames,
-                              numpy=np.__version__, **{k: v for k, v in res.items() if k != "ra_shape"})))
+        print(json.dumps(dict(mean_ms=float(ms.mean()), median_ms=float(np.median(ms)), cpu_median_ms=float(np.median(cpu_ms)),
+                              frames=args.frames, numpy=np.__version__, **{k: v for k, v in res.items() if k != "ra_shape"})))
     else:
         print(f"numpy target: range {res['range_m']:.4f} m, velocity {res['velocity_mps']:.3f} m/s, angle capon "
               f"{res['angle_capon_deg']:.3f} deg bartlett {res['angle_bartlett_deg']:.3f} deg, snr {res['snr_db']:.2f} dB, "
               f"noise cells {res['noise_cells']}, detections {res['detections']}")
-        print(f"numpy chain: mean {ms.mean():.3f} ms/frame, median {np.median(ms):.3f} ms/frame over {args.frames} frames "
-              f"(numpy {np.__version__})")
+        print(f"numpy chain: mean {ms.mean():.3f} ms/frame, median {np.median(ms):.3f} ms/frame (CPU time median "
+              f"{np.median(cpu_ms):.3f}) over {args.frames} frames (numpy {np.__version__})")
 
 
 if __name__ == "__main__":

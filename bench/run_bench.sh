@@ -39,7 +39,9 @@ cpp_ms = cpp["real_time"] * unit
 np_res = json.loads(sys.argv[2])
 print(f"numpy target: range {np_res['range_m']:.4f} m, angle capon {np_res['angle_capon_deg']:.3f} deg, "
       f"snr {np_res['snr_db']:.2f} dB, detections {np_res['detections']}")
-print(f"C++   full chain: {cpp_ms:.3f} ms/frame (median)")
-print(f"numpy full chain: {np_res['median_ms']:.3f} ms/frame (median; mean {np_res['mean_ms']:.3f}), numpy {np_res['numpy']}")
-print(f"ratio numpy/C++: {np_res['median_ms'] / cpp_ms:.1f}x")
+cpp_cpu_ms = cpp["cpu_time"] * unit
+print(f"C++   full chain: {cpp_ms:.3f} ms/frame (median; CPU time {cpp_cpu_ms:.3f})")
+print(f"numpy full chain: {np_res['median_ms']:.3f} ms/frame (median; mean {np_res['mean_ms']:.3f}; CPU time "
+      f"{np_res['cpu_median_ms']:.3f}), numpy {np_res['numpy']}")
+print(f"ratio numpy/C++: {np_res['median_ms'] / cpp_ms:.1f}x (CPU time: {np_res['cpu_median_ms'] / cpp_cpu_ms:.1f}x)")
 EOF

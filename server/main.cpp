@@ -106,6 +106,30 @@ int main(int argc, char** argv) {
   calibrate_cmd->add_option("--out", ca_out, "where to write the calibration JSON")->required();
   calibrate_cmd->add_flag("--json", ca_json, "print the calibration JSON");
 
+  // --- identify: analyze + knowledge base + reasoner
+  capture_cli id;
+  std::string id_cal, id_geometry, id_reference;
+  bool id_json = false, id_no_rag = false;
+  llm_cli id_llm;
+  kb_cli id_kb;
+  auto* identify_cmd = app.add_subcommand("identify", "measure the object and name its material (retrieval + reasoning, with citations)");
+  add_capture_options(identify_cmd, id);
+  identify_cmd->add_option("--calibration", id_cal, "calibration JSON from `llmaterial calibrate`");
+  identify_cmd->add_option("--geometry", id_geometry, "shape hint: inline JSON or a file");
+  identify_cmd->add_option("--reference", id_reference, "capture of a metal object of the same shape at about the same range");
+  identify_cmd->add_flag("--no-rag", id_no_rag, "reason without the knowledge base (the paper's ablation)");
+  identify_cmd->add_flag("--json", id_json, "print the contract JSON");
+  add_llm_options(identify_cmd, id_llm);
+  add_kb_options(identify_cmd, id_kb);
+
+  // --- kb, eval
+  kb_command_cli kbo;
+  auto* kb_cmd = app.add_subcommand("kb", "manage the knowledge base (add, list, remove, search, reindex)");
+  const auto kb_cmds = add_kb_commands(kb_cmd, kbo);
+  eval_cli ev;
+  auto* eval_cmd = app.add_subcommand("eval", "identify every object of a simulated dataset with and without RAG (ablation table)");
+  add_eval_options(eval_cmd, ev);
+
   // --- simulate, demo (cli_commands.cpp)
   simulate_cli sim;
   auto* simulate_cmd = app.add_subcommand("simulate", "write simulated DCA1000 captures (scene JSON or --preset) with truth.json");
@@ -154,6 +178,31 @@ int main(int argc, char** argv) {
       }
       return 0;
     }
+    if (*identify_cmd) {
+      identify_request req;
+      if (auto e = fill_capture_request(id, req)) return report(*e);
+      if (!id_cal.empty()) req.calibration = fs::path(id_cal);
+      if (!id_reference.empty()) req.reference = fs::path(id_reference);
+      if (!id_geometry.empty()) {
+        auto g = geometry_from_text_or_file(id_geometry);
+        if (!g) return report({"invalid_argument", g.error()});
+        req.geometry = *g;
+      }
+      req.rag = !id_no_rag;
+      req.llm = id_llm.llm;
+      req.llm_config = to_llm_settings(id_llm);
+      req.kb = to_kb_options(id_kb, id_llm);
+      auto r = identify(req);
+      if (!r) return report(r.error());
+      if (id_json) {
+        std::cout << r->json.dump(2) << "\n";
+      } else {
+        std::cout << format_table(*r->measured) << format_identification(*r);
+      }
+      return 0;
+    }
+    if (*kb_cmd) return run_kb(kb_cmds, kbo);
+    if (*eval_cmd) return run_eval(ev);
     if (*simulate_cmd) return run_simulate(sim);
     if (*demo_cmd) return run_demo(demo);
   } catch (const std::exception& e) {

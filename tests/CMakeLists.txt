@@ -9,10 +9,31 @@ target_compile_definitions(dsp_unit_tests PRIVATE
   LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(dsp_unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
+file(GLOB RAG_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/rag/*.cpp)
+if(RAG_UNIT_SOURCES)
+  add_executable(rag_unit_tests ${RAG_UNIT_SOURCES})
+  target_link_libraries(rag_unit_tests PRIVATE llmaterial_rag GTest::gtest GTest::gtest_main)
+  target_compile_definitions(rag_unit_tests PRIVATE
+    LLMATERIAL_SHARED_DIR="${LLMATERIAL_SHARED_DIR}"
+    LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(rag_unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+endif()
+
+# Test doubles (fake Ollama / OpenAI-compatible servers speaking the real wire formats).
+file(GLOB DOUBLES_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/doubles/*.cpp)
+if(DOUBLES_SOURCES)
+  add_library(llmaterial_test_doubles STATIC ${DOUBLES_SOURCES})
+  target_include_directories(llmaterial_test_doubles PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/doubles)
+  target_link_libraries(llmaterial_test_doubles PUBLIC nlohmann_json::nlohmann_json Boost::system Threads::Threads)
+endif()
+
 file(GLOB INTEGRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/integration/*.cpp)
 if(INTEGRATION_SOURCES)
   add_executable(integration_tests ${INTEGRATION_SOURCES})
   target_link_libraries(integration_tests PRIVATE llmaterial_server llmaterial_dsp GTest::gtest GTest::gtest_main)
+  if(TARGET llmaterial_test_doubles)
+    target_link_libraries(integration_tests PRIVATE llmaterial_test_doubles)
+  endif()
   target_compile_definitions(integration_tests PRIVATE
     LLMATERIAL_SHARED_DIR="${LLMATERIAL_SHARED_DIR}"
     LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -2,8 +2,18 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
+
+// Hot loops are compiled twice, an AVX2 body and the baseline (SSE2) default, chosen once at
+// load time by the CPU (GCC target_clones). LLMATERIAL_SIMD_BASELINE_ONLY builds the default
+// only (to check that both give the same results).
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)
+#define LLM_SIMD_CLONES
+#else
+#define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
 
 namespace llmaterial::dsp {
 
@@ -53,12 +63,27 @@ result<void> sample_covariance(const Eigen::Ref<const snapshot_matrix>& y, bool 
   }
   if (k < 1) return fail(error_kind::invalid_argument, "sample_covariance: no snapshots");
   r.setZero(n, n);
+  // Lower triangle, in plain real arithmetic (std::complex's operator* adds a NaN-recovery branch
+  // per product; the values are the same): r_ij += y_i·conj(y_j).
+  double re[max_array_elements * max_array_elements], im[max_array_elements * max_array_elements];
+  std::fill_n(re, n * n, 0.0);
+  std::fill_n(im, n * n, 0.0);
   for (int s = 0; s < k; ++s) {
+    double yr[max_array_elements], yi[max_array_elements];
+    for (int i = 0; i < n; ++i) {
+      yr[i] = y(i, s).real();
+      yi[i] = y(i, s).imag();
+    }
     for (int j = 0; j < n; ++j) {
-      const std::complex<double> yj = std::conj(std::complex<double>(y(j, s)));
-      for (int i = j; i < n; ++i) r(i, j) += std::complex<double>(y(i, s)) * yj;
+      const double cr = yr[j], ci = -yi[j];
+      for (int i = j; i < n; ++i) {
+        re[j * n + i] += yr[i] * cr - yi[i] * ci;
+        im[j * n + i] += yr[i] * ci + yi[i] * cr;
+      }
     }
   }
+  for (int j = 0; j < n; ++j)
+    for (int i = j; i < n; ++i) r(i, j) = std::complex<double>(re[j * n + i], im[j * n + i]);
   for (int j = 0; j < n; ++j) {
     for (int i = j; i < n; ++i) {
       r(i, j) /= k;
@@ -158,8 +183,9 @@ double spatial_spectrum::quadratic_form(double sin_theta) const {
 
 double spatial_spectrum::power(double angle_deg) const { return power_at_sine(std::sin(angle_deg * deg)); }
 
-double spatial_spectrum::power_at_sine(double u) const {
-  const double q = quadratic_form(u);
+double spatial_spectrum::power_at_sine(double u) const { return power_from_form(quadratic_form(u)); }
+
+double spatial_spectrum::power_from_form(double q) const {
   const int n = array_->size();
   if (method_ == doa_method::bartlett) return q / (static_cast<double>(n) * n);
   return q > 0 ? 1.0 / q : std::numeric_limits<double>::infinity();
@@ -170,25 +196,87 @@ void spatial_spectrum::evaluate(std::span<const double> angles_deg, std::span<do
   for (std::size_t i = 0; i < n; ++i) out[i] = power(angles_deg[i]);
 }
 
-doa_estimate estimate_doa(const spatial_spectrum& s, const doa_options& o) {
-  const double step = o.grid_step_deg > 0 ? o.grid_step_deg : 0.5;
-  const int points = std::max(1, static_cast<int>(std::floor((o.max_angle_deg - o.min_angle_deg) / step + 1e-9)) + 1);
-  int best = 0;
-  double best_p = -1;
-  // sinθ along the uniform grid by the Chebyshev recurrence sin(x+h) = 2cos h·sin x − sin(x−h):
-  // one libm call less per grid angle, drift ~1e-14 over a few hundred steps.
+namespace {
+
+double grid_step(const doa_options& o) { return o.grid_step_deg > 0 ? o.grid_step_deg : 0.5; }
+
+int grid_points(const doa_options& o) {
+  return std::max(1, static_cast<int>(std::floor((o.max_angle_deg - o.min_angle_deg) / grid_step(o) + 1e-9)) + 1);
+}
+
+// sinθ along the uniform grid by the Chebyshev recurrence sin(x+h) = 2cos h·sin x − sin(x−h):
+// one libm call less per grid angle, drift ~1e-14 over a few hundred steps.
+template <class F>
+void for_each_grid_sine(const doa_options& o, F&& f) {
+  const double step = grid_step(o);
+  const int points = grid_points(o);
   const double two_cos = 2.0 * std::cos(step * deg);
   double s_prev = std::sin((o.min_angle_deg - step) * deg), s_cur = std::sin(o.min_angle_deg * deg);
   for (int i = 0; i < points; ++i) {
-    const double p = s.power_at_sine(s_cur);
-    if (p > best_p) {
-      best_p = p;
-      best = i;
-    }
+    f(i, s_cur);
     const double s_next = two_cos * s_cur - s_prev;
     s_prev = s_cur;
     s_cur = s_next;
   }
+}
+
+// Σ_{m=1}^{n−1} (cr_m·er_m,i − ci_m·ei_m,i) for `count` grid angles from i0 (the uniform-array
+// quadratic form of spatial_spectrum::quadratic_form, term by term in the same order).
+// Compiled for AVX2 and the SSE2 baseline; the same operations in both.
+LLM_SIMD_CLONES
+void grid_forms(const double* __restrict er, const double* __restrict ei, int points, int i0, int count,
+                const double* __restrict cr, const double* __restrict ci, int n, double* __restrict acc) {
+  for (int i = 0; i < count; ++i) acc[i] = 0.0;
+  for (int m = 1; m < n; ++m) {
+    const double* r = er + static_cast<std::size_t>(m - 1) * points + i0;
+    const double* q = ei + static_cast<std::size_t>(m - 1) * points + i0;
+    const double a = cr[m], b = ci[m];
+    for (int i = 0; i < count; ++i) acc[i] += a * r[i] - b * q[i];
+  }
+}
+
+}  // namespace
+
+result<doa_grid> doa_grid::create(const linear_array& array, const doa_options& o) {
+  const int n = array.size();
+  if (n < 1) return fail(error_kind::invalid_argument, "doa_grid: empty array");
+  doa_grid g;
+  g.opt_ = o;
+  g.n_ = n;
+  g.points_ = grid_points(o);
+  g.sine_.resize(static_cast<std::size_t>(g.points_));
+  for_each_grid_sine(o, [&](int i, double s) { g.sine_[static_cast<std::size_t>(i)] = s; });
+  // The uniform-array test and ψ exactly as spatial_spectrum::prepare_uniform makes them.
+  const auto& x = array.x_m;
+  bool uniform = n >= 2 && std::fabs(x[1] - x[0]) > 0;
+  for (int i = 2; uniform && i < n; ++i) {
+    if (std::fabs(x[static_cast<std::size_t>(i)] - x[0] - i * (x[1] - x[0])) > 1e-9 * std::fabs(x[1] - x[0]) * n) uniform = false;
+  }
+  if (!uniform) return g;
+  g.psi_per_sin_ = 2.0 * pi * (x[1] - x[0]) / array.wavelength_m;
+  const std::size_t pts = static_cast<std::size_t>(g.points_);
+  g.er_.resize(static_cast<std::size_t>(n - 1) * pts);
+  g.ei_.resize(static_cast<std::size_t>(n - 1) * pts);
+  for (std::size_t i = 0; i < pts; ++i) {
+    // The phasor recurrence of quadratic_form, step by step.
+    const double cr = std::cos(g.psi_per_sin_ * g.sine_[i]), ci = std::sin(g.psi_per_sin_ * g.sine_[i]);
+    double er = cr, ei = ci;
+    for (int m = 1; m < n; ++m) {
+      g.er_[static_cast<std::size_t>(m - 1) * pts + i] = er;
+      g.ei_[static_cast<std::size_t>(m - 1) * pts + i] = ei;
+      const double t = er * cr - ei * ci;
+      ei = er * ci + ei * cr;
+      er = t;
+    }
+  }
+  return g;
+}
+
+namespace {
+
+// Golden-section refinement around the grid peak, shared by both estimate_doa forms.
+doa_estimate refine_doa(const spatial_spectrum& s, const doa_options& o, int best, double best_p, int points) {
+  const double step = grid_step(o);
   doa_estimate e;
   e.grid_angle_deg = o.min_angle_deg + best * step;
   e.at_search_edge = best == 0 || best == points - 1;
@@ -206,6 +294,59 @@ doa_estimate estimate_doa(const spatial_spectrum& s, const doa_options& o) {
     e.power = best_p;
   }
   return e;
+}
+
+}  // namespace
+
+doa_estimate estimate_doa(const spatial_spectrum& s, const doa_options& o) {
+  int best = 0;
+  double best_p = -1;
+  for_each_grid_sine(o, [&](int i, double u) {
+    const double p = s.power_at_sine(u);
+    if (p > best_p) {
+      best_p = p;
+      best = i;
+    }
+  });
+  return refine_doa(s, o, best, best_p, grid_points(o));
+}
+
+doa_estimate estimate_doa(const spatial_spectrum& s, const doa_grid& g) {
+  const int n = s.array_->size();
+  if (n != g.n_) return estimate_doa(s, g.opt_);
+  int best = 0;
+  double best_p = -1;
+  if (s.uniform_ && g.psi_per_sin_ != 0 && s.psi_per_sin_ == g.psi_per_sin_) {
+    double cr[max_array_elements], ci[max_array_elements];
+    for (int m = 0; m < n; ++m) {
+      cr[m] = s.diag_sums_[m].real();
+      ci[m] = s.diag_sums_[m].imag();
+    }
+    constexpr int chunk = 64;
+    double acc[chunk];
+    for (int i0 = 0; i0 < g.points_; i0 += chunk) {
+      const int count = std::min(chunk, g.points_ - i0);
+      grid_forms(g.er_.data(), g.ei_.data(), g.points_, i0, count, cr, ci, n, acc);
+      for (int i = 0; i < count; ++i) {
+        const double p = s.power_from_form(cr[0] + 2.0 * acc[i]);
+        if (p > best_p) {
+          best_p = p;
+          best = i0 + i;
+        }
+      }
+    }
+  } else if (!s.uniform_ && g.psi_per_sin_ == 0) {
+    for (int i = 0; i < g.points_; ++i) {
+      const double p = s.power_at_sine(g.sine_[static_cast<std::size_t>(i)]);
+      if (p > best_p) {
+        best_p = p;
+        best = i;
+      }
+    }
+  } else {
+    return estimate_doa(s, g.opt_);
+  }
+  return refine_doa(s, g.opt_, best, best_p, g.points_);
 }
 
 int find_spectrum_peaks(std::span<const double> p, double floor_db, std::span<int> out) {

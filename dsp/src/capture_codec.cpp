@@ -1,12 +1,23 @@
 #include "llmaterial/dsp/capture.hpp"
+#include "llmaterial/dsp/frame_processor.hpp"  // detail::block_row_decoder_for
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <numbers>
 #include <sstream>
 #include <utility>
+
+// Hot loops are compiled twice, an AVX2 body and the baseline (SSE2) default, chosen once at
+// load time by the CPU (GCC target_clones). LLMATERIAL_SIMD_BASELINE_ONLY builds the default
+// only (to check that both give the same results).
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)
+#define LLM_SIMD_CLONES
+#else
+#define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
 
 namespace llmaterial::dsp {
 
@@ -60,15 +71,20 @@ inline cfloat make_sample(std::int16_t a, std::int16_t b) noexcept {
 using frame_decoder = std::size_t (*)(const std::byte* in, cfloat* out, std::size_t chirps,
                                       int samples, int rx) noexcept;
 
-// Per-RX blocks, raw lanes: groups of Lanes samples stored as Lanes words of A then Lanes of B.
-// N is a multiple of Lanes, so groups never straddle an RX block and the whole frame is one flat
-// run of groups whose sample order equals the output order.
+// The per-RX block decoders run on GCC vector types, 8 samples (32 bytes in, 64 bytes out) per
+// step, compiled twice (target_clones: AVX2 and the baseline SSE2, chosen once by the CPU at
+// load time); the rail count is exact (a vector flag, and a scalar recount of the frame in the
+// rare case that any component sits at a rail). Big-endian hosts use the scalar loops.
+#pragma GCC diagnostic ignored "-Wpsabi"  // the 32-byte vector types never cross a call
+typedef std::int16_t v16s __attribute__((vector_size(32)));
+typedef std::int16_t v8s __attribute__((vector_size(16)));
+typedef float v8f __attribute__((vector_size(32)));
+
+// Scalar reference of the block decoders: Lanes = 1 is the de-laned A B pair layout.
 template <int Lanes, bool QFirst>
-std::size_t decode_blocks_raw(const std::byte* in, cfloat* out, std::size_t chirps, int samples,
-                              int rx) noexcept {
-  const std::size_t total = chirps * static_cast<std::size_t>(samples) * rx;
+std::size_t decode_blocks_scalar(const std::byte* in, cfloat* out, std::size_t first, std::size_t total) noexcept {
   std::size_t clipped = 0;
-  for (std::size_t g = 0; g < total; g += Lanes) {
+  for (std::size_t g = first; g < total; g += Lanes) {
     const std::byte* p = in + 4 * g;
     for (int j = 0; j < Lanes; ++j) {
       const std::int16_t a = load_i16(p + 2 * j);
@@ -80,19 +96,74 @@ std::size_t decode_blocks_raw(const std::byte* in, cfloat* out, std::size_t chir
   return clipped;
 }
 
+// 16 words (8 samples) in stream order → I Q I Q ... (raw lanes: groups of Lanes words of A then
+// Lanes of B; Lanes = 1: A B pairs).
+template <int Lanes, bool QFirst>
+inline v16s interleave_iq(const v16s& w) noexcept {
+  if constexpr (Lanes == 1) {
+    if constexpr (QFirst) return __builtin_shufflevector(w, w, 1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14);
+    else return w;
+  } else if constexpr (Lanes == 2) {
+    if constexpr (QFirst) return __builtin_shufflevector(w, w, 2, 0, 3, 1, 6, 4, 7, 5, 10, 8, 11, 9, 14, 12, 15, 13);
+    else return __builtin_shufflevector(w, w, 0, 2, 1, 3, 4, 6, 5, 7, 8, 10, 9, 11, 12, 14, 13, 15);
+  } else {
+    static_assert(Lanes == 4);
+    if constexpr (QFirst) return __builtin_shufflevector(w, w, 4, 0, 5, 1, 6, 2, 7, 3, 12, 8, 13, 9, 14, 10, 15, 11);
+    else return __builtin_shufflevector(w, w, 0, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9, 13, 10, 14, 11, 15);
+  }
+}
+
+template <int Lanes, bool QFirst>
+LLM_SIMD_CLONES
+std::size_t decode_blocks_vec(const std::byte* in, cfloat* out, std::size_t total) noexcept {
+  float* o = reinterpret_cast<float*>(out);
+  v16s rails = {};
+  std::size_t i = 0;
+  for (; i + 8 <= total; i += 8) {
+    v16s w;
+    std::memcpy(&w, in + 4 * i, sizeof w);
+    rails |= (w == rail_low) | (w == rail_high);
+    const v16s iq = interleave_iq<Lanes, QFirst>(w);
+    const v8s lo = __builtin_shufflevector(iq, iq, 0, 1, 2, 3, 4, 5, 6, 7);
+    const v8s hi = __builtin_shufflevector(iq, iq, 8, 9, 10, 11, 12, 13, 14, 15);
+    const v8f flo = __builtin_convertvector(lo, v8f), fhi = __builtin_convertvector(hi, v8f);
+    std::memcpy(o + 2 * i, &flo, sizeof flo);
+    std::memcpy(o + 2 * i + 8, &fhi, sizeof fhi);
+  }
+  // The tail (total not a multiple of 8) and, only when a rail was seen, the exact count.
+  std::size_t clipped = decode_blocks_scalar<(Lanes > 1 ? Lanes : 1), QFirst>(in, out, i, total);
+  bool any = false;
+  for (int j = 0; j < 16; ++j) any |= rails[j] != 0;
+  if (any) {
+    for (std::size_t k = 0; k < 2 * i; ++k) clipped += at_rail(load_i16(in + 2 * k));
+  }
+  return clipped;
+}
+
+// Per-RX blocks, raw lanes: groups of Lanes samples stored as Lanes words of A then Lanes of B.
+// N is a multiple of Lanes, so groups never straddle an RX block and the whole frame is one flat
+// run of groups whose sample order equals the output order.
+template <int Lanes, bool QFirst>
+std::size_t decode_blocks_raw(const std::byte* in, cfloat* out, std::size_t chirps, int samples,
+                              int rx) noexcept {
+  const std::size_t total = chirps * static_cast<std::size_t>(samples) * rx;
+  if constexpr (std::endian::native == std::endian::little) {
+    return decode_blocks_vec<Lanes, QFirst>(in, out, total);
+  } else {
+    return decode_blocks_scalar<Lanes, QFirst>(in, out, 0, total);
+  }
+}
+
 // Per-RX blocks, de-laned: A B pairs, again one flat run in output order.
 template <bool QFirst>
 std::size_t decode_blocks_delaned(const std::byte* in, cfloat* out, std::size_t chirps,
                                   int samples, int rx) noexcept {
   const std::size_t total = chirps * static_cast<std::size_t>(samples) * rx;
-  std::size_t clipped = 0;
-  for (std::size_t i = 0; i < total; ++i) {
-    const std::int16_t a = load_i16(in + 4 * i);
-    const std::int16_t b = load_i16(in + 4 * i + 2);
-    clipped += at_rail(a) + at_rail(b);
-    out[i] = make_sample<QFirst>(a, b);
+  if constexpr (std::endian::native == std::endian::little) {
+    return decode_blocks_vec<1, QFirst>(in, out, total);
+  } else {
+    return decode_blocks_scalar<1, QFirst>(in, out, 0, total);
   }
-  return clipped;
 }
 
 // Channel-interleaved, raw lanes: per time sample, RX in groups of Lanes (the last group may be
@@ -204,21 +275,23 @@ std::string dimensions_text(const frame_shape& s) {
 }
 
 result<frame_shape> make_shape(const radar_config& cfg, const capture_layout& layout) {
-  const std::string where = source_prefix(cfg);
+  // The message prefix is only built on an error path: decode_frame calls this per frame and
+  // must not allocate.
+  const auto where = [&cfg] { return source_prefix(cfg); };
   if (!cfg.derived.complex_samples) {
     if (cfg.adcbuf_real != 0) {
       return fail(error_kind::invalid_capture,
-                  where + "adcbufCfg selects real ADC samples (adcOutputFmt 1); only complex "
+                  where() + "adcbufCfg selects real ADC samples (adcOutputFmt 1); only complex "
                           "captures are decoded: set the second adcbufCfg value to 0, e.g. "
                           "`adcbufCfg -1 0 1 1 1`, and record again");
     }
     return fail(error_kind::invalid_capture,
-                where + "adcCfg selects real ADC samples (adcOutputFmt 0); only complex captures "
+                where() + "adcCfg selects real ADC samples (adcOutputFmt 0); only complex captures "
                         "are decoded: use `adcCfg 2 1` (16-bit, complex 1x) and record again");
   }
   if (cfg.lvds_header) {
     return fail(error_kind::invalid_capture,
-                where + "lvdsStreamCfg enables the HSI header, whose per-chirp headers are not "
+                where() + "lvdsStreamCfg enables the HSI header, whose per-chirp headers are not "
                         "decoded: record with the header off, `lvdsStreamCfg -1 0 1 0`");
   }
   frame_shape s;
@@ -228,20 +301,20 @@ result<frame_shape> make_shape(const radar_config& cfg, const capture_layout& la
   s.loops = cfg.derived.num_loops;
   if (s.samples <= 0 || s.rx <= 0 || s.slots <= 0 || s.loops <= 0) {
     std::ostringstream os;
-    os << where << "the config has no complete frame geometry (" << s.samples << " samples, "
+    os << where() << "the config has no complete frame geometry (" << s.samples << " samples, "
        << s.rx << " RX, " << s.slots << " chirps per loop, " << s.loops
        << " loops): check profileCfg, channelCfg and frameCfg";
     return fail(error_kind::invalid_config, os.str());
   }
   if (cfg.derived.num_virtual != s.slots * s.rx) {
     std::ostringstream os;
-    os << where << "inconsistent config: " << cfg.derived.num_virtual
+    os << where() << "inconsistent config: " << cfg.derived.num_virtual
        << " virtual channels for " << s.slots << " chirps per loop × " << s.rx << " RX";
     return fail(error_kind::internal, os.str());
   }
   if (s.rx > 4) {
     std::ostringstream os;
-    os << where << s.rx << " RX enabled; the devices have at most 4 (channelCfg rxChannelEn)";
+    os << where() << s.rx << " RX enabled; the devices have at most 4 (channelCfg rxChannelEn)";
     return fail(error_kind::invalid_capture, os.str());
   }
   if (layout.num_lanes != 2 && layout.num_lanes != 4) {
@@ -252,14 +325,14 @@ result<frame_shape> make_shape(const radar_config& cfg, const capture_layout& la
   if (!layout.interleaved) {
     if (s.rx == 3) {
       return fail(error_kind::invalid_capture,
-                  where + "3 RX enabled with per-RX blocks (non-interleaved); 3 RX only exists "
+                  where() + "3 RX enabled with per-RX blocks (non-interleaved); 3 RX only exists "
                           "channel-interleaved (xWR14xx): enable 1, 2 or 4 RX in channelCfg, or, "
                           "for an xWR14xx capture, decode it interleaved (adcbufCfg "
                           "ChanInterleave 0)");
     }
     if (layout.lanes == lane_layout::raw && s.samples % layout.num_lanes != 0) {
       std::ostringstream os;
-      os << where << s.samples << " ADC samples per chirp cannot be streamed on "
+      os << where() << s.samples << " ADC samples per chirp cannot be streamed on "
          << layout.num_lanes << " lanes without interleave (the lane groups hold "
          << layout.num_lanes << " samples each): use a multiple of " << layout.num_lanes
          << " for numAdcSamples in profileCfg";
@@ -272,14 +345,14 @@ result<frame_shape> make_shape(const radar_config& cfg, const capture_layout& la
   if ((cfg.derived.bytes_per_chirp != 0 && cfg.derived.bytes_per_chirp != s.bytes_per_chirp) ||
       (cfg.derived.bytes_per_frame != 0 && cfg.derived.bytes_per_frame != s.bytes_per_frame)) {
     std::ostringstream os;
-    os << where << "the config's byte sizes (" << cfg.derived.bytes_per_chirp
+    os << where() << "the config's byte sizes (" << cfg.derived.bytes_per_chirp
        << " per chirp, " << cfg.derived.bytes_per_frame << " per frame) disagree with the "
        << "header-less complex layout, " << dimensions_text(s);
     return fail(error_kind::internal, os.str());
   }
   s.decode = layout.iq == iq_order::q_first ? pick_decoder<true>(layout, s.rx)
                                             : pick_decoder<false>(layout, s.rx);
-  if (s.decode == nullptr) return fail(error_kind::internal, where + "no decoder for the layout");
+  if (s.decode == nullptr) return fail(error_kind::internal, where() + "no decoder for the layout");
   return s;
 }
 
@@ -633,6 +706,30 @@ result<std::size_t> decode_frame(std::span<const std::byte> frame_bytes, const r
   return shape->decode(frame_bytes.data(), out.data(), shape->chirps_per_frame, shape->samples,
                        shape->rx);
 }
+
+namespace detail {
+
+namespace {
+template <int Lanes, bool QFirst>
+std::size_t decode_block_row(const std::byte* in, cfloat* out, std::size_t samples) noexcept {
+  if constexpr (Lanes == 1) {
+    return decode_blocks_delaned<QFirst>(in, out, 1, static_cast<int>(samples), 1);
+  } else {
+    return decode_blocks_raw<Lanes, QFirst>(in, out, 1, static_cast<int>(samples), 1);
+  }
+}
+}  // namespace
+
+block_row_decoder block_row_decoder_for(const capture_layout& layout) noexcept {
+  if (layout.interleaved) return nullptr;
+  const bool q = layout.iq == iq_order::q_first;
+  if (layout.lanes == lane_layout::delaned) return q ? &decode_block_row<1, true> : &decode_block_row<1, false>;
+  if (layout.num_lanes == 2) return q ? &decode_block_row<2, true> : &decode_block_row<2, false>;
+  if (layout.num_lanes == 4) return q ? &decode_block_row<4, true> : &decode_block_row<4, false>;
+  return nullptr;
+}
+
+}  // namespace detail
 
 result<decoded_capture> decode_capture(std::span<const std::byte> bytes, const radar_config& cfg,
                                        const capture_layout& layout) {

@@ -2,8 +2,18 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
+
+// Hot loops are compiled twice, an AVX2 body and the baseline (SSE2) default, chosen once at
+// load time by the CPU (GCC target_clones). LLMATERIAL_SIMD_BASELINE_ONLY builds the default
+// only (to check that both give the same results).
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)
+#define LLM_SIMD_CLONES
+#else
+#define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
 
 namespace llmaterial::dsp {
 
@@ -80,6 +90,103 @@ struct os_quadrature {
     return s;
   }
 };
+
+// ---- cyclic CA-CFAR kernels ------------------------------------------------------------------
+// Compiled twice (AVX2 and the baseline SSE2, chosen by the CPU at load time); same operations
+// in the same order in both, so the thresholds do not depend on the CPU.
+
+// Horizontal window sums of one map row, cyclic in columns, in double: outer[c] = Σ_{|j|≤hw}
+// row[c+j], guard[c] = Σ_{|j|≤gc} row[c+j]; added to the previous row's running totals
+// (prev_*), so next_* holds the column-wise prefix sums over rows of these window sums.
+#pragma GCC diagnostic ignored "-Wpsabi"  // the 32-byte vector type never crosses a call
+typedef double v4d __attribute__((vector_size(32)));
+inline v4d load4(const double* p) {
+  v4d v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+LLM_SIMD_CLONES
+void cfar_window_sums(const float* __restrict map, int rows, int cols, int hw, int gc, double* __restrict pad,
+                      double* __restrict tg, double* __restrict po, double* __restrict pg) {
+  // Three passes, each reading what an earlier pass stored (loads straight after the stores
+  // that made them, at other offsets, would stall on store forwarding):
+  // 1. every row padded cyclically by hw columns each side (hw < cols: the window fits the map);
+  const std::size_t cs = static_cast<std::size_t>(cols), pw = cs + 2 * static_cast<std::size_t>(hw);
+  for (int r = 0; r < rows; ++r) {
+    const float* row = map + r * cs;
+    double* p = pad + r * pw;
+    for (int c = 0; c < cols; ++c) p[hw + c] = row[c];
+    for (int j = 0; j < hw; ++j) {
+      p[j] = row[cols - hw + j];
+      p[hw + cols + j] = row[j];
+    }
+  }
+  // 2. guard-width sums tg[j] = Σ_{t<G} pad[j+t], G = 2gc+1;
+  const int g = 2 * gc + 1, w = 2 * hw + 1;
+  const int tn = static_cast<int>(pw) - g + 1;
+  for (int r = 0; r < rows; ++r) {
+    const double* p = pad + r * pw;
+    double* t = tg + r * pw;
+    int j = 0;
+    for (; j + 4 <= tn; j += 4) {
+      v4d s = load4(p + j);
+      for (int k = 1; k < g; ++k) s += load4(p + j + k);
+      std::memcpy(t + j, &s, sizeof s);
+    }
+    for (; j < tn; ++j) {
+      double s = p[j];
+      for (int k = 1; k < g; ++k) s += p[j + k];
+      t[j] = s;
+    }
+  }
+  // 3. the guard sum is one of them and the outer sum (width W = 2hw+1) ⌊W/G⌋ of them plus the
+  //    remainder (4 additions per cell instead of 10 for the default 9 = 3·3), accumulated down
+  //    the rows: po/pg row r+1 = column-wise prefix sums over rows 0..r.
+  const int blocks = w / g;
+  std::fill(po, po + cs, 0.0);
+  std::fill(pg, pg + cs, 0.0);
+  for (int r = 0; r < rows; ++r) {
+    const double* p = pad + r * pw;
+    const double* t = tg + r * pw;
+    const double* prev_o = po + r * cs;
+    const double* prev_g = pg + r * cs;
+    double* next_o = po + (r + 1) * cs;
+    double* next_g = pg + (r + 1) * cs;
+    int c = 0;
+    for (; c + 4 <= cols; c += 4) {
+      v4d o = load4(t + c);
+      for (int q = 1; q < blocks; ++q) o += load4(t + c + q * g);
+      for (int k = blocks * g; k < w; ++k) o += load4(p + c + k);
+      const v4d gs = load4(t + c + hw - gc) + load4(prev_g + c);
+      o += load4(prev_o + c);
+      std::memcpy(next_o + c, &o, sizeof o);
+      std::memcpy(next_g + c, &gs, sizeof gs);
+    }
+    for (; c < cols; ++c) {
+      double o = t[c];
+      for (int q = 1; q < blocks; ++q) o += t[c + q * g];
+      for (int k = blocks * g; k < w; ++k) o += p[c + k];
+      next_o[c] = o + prev_o[c];
+      next_g[c] = t[c + hw - gc] + prev_g[c];
+    }
+  }
+}
+
+// Thresholds of one row: (α/M)·max(training sum, 0) with the training sum from the prefix sums of
+// the outer rows [r0, r1] and the guard rows [g0, g1]. Returns whether any cell exceeds it.
+LLM_SIMD_CLONES
+bool cfar_row_thresholds(const float* row, const double* o0, const double* o1, const double* g0,
+                         const double* g1, double scale, int cols, double* thr) {
+  int hits = 0;
+  for (int c = 0; c < cols; ++c) {
+    const double sum = (o1[c] - o0[c]) - (g1[c] - g0[c]);
+    const double t = scale * (sum > 0.0 ? sum : 0.0);
+    thr[c] = t;
+    hits |= static_cast<double>(row[c]) > t;
+  }
+  return hits != 0;
+}
 
 }  // namespace
 
@@ -178,7 +285,14 @@ result<cfar_detector> cfar_detector::create(int rows, int cols, const cfar_optio
                                                   std::to_string(cols) + " map has min_training = " +
                                                   std::to_string(o.min_training) + " training cells");
   }
-  d.sat_.assign(static_cast<std::size_t>(rows + 1) * (cols + 2 * hw + 1), 0.0);
+  if (o.cyclic_cols) {
+    // Column-wise prefix sums (over rows) of the outer and guard window sums, and one padded row.
+    d.sat_.assign(2 * static_cast<std::size_t>(rows + 1) * cols, 0.0);
+    d.padded_.assign(2 * static_cast<std::size_t>(rows) * (cols + 2 * hw), 0.0);
+    d.row_thr_.assign(static_cast<std::size_t>(cols), 0.0);
+  } else {
+    d.sat_.assign(static_cast<std::size_t>(rows + 1) * (cols + 2 * hw + 1), 0.0);
+  }
   for (int pc = 0; pc < cols + 2 * hw; ++pc) d.pad_src_.push_back(o.cyclic_cols ? ((pc - hw) % cols + cols) % cols : pc);
   d.scratch_.resize(static_cast<std::size_t>(max_m));
   d.raw_.reserve(static_cast<std::size_t>(std::max(1, o.max_detections)));
@@ -234,7 +348,34 @@ result<std::span<const cfar_detection>> cfar_detector::detect(std::span<const fl
     if (v.size() < v.capacity()) v.push_back(d); else overflowed_ = true;  // never reallocates
   };
 
-  if (opt_.kind == cfar_kind::cell_averaging) {
+  if (opt_.kind == cfar_kind::cell_averaging && opt_.cyclic_cols) {
+    // Cyclic columns: every cell of a row has the same training-cell count, and the training sum
+    // is (outer box − guard box), each the difference of two column-wise prefix sums over rows
+    // of horizontal (cyclic) window sums. All in double, like a summed-area table, but with no
+    // index arithmetic per cell and contiguous, vectorisable rows.
+    const std::size_t cs = static_cast<std::size_t>(cols_);
+    double* po = sat_.data();
+    double* pg = po + (rows_ + 1) * cs;
+    const std::size_t pw = cs + 2 * static_cast<std::size_t>(hw);
+    double* pad = padded_.data();
+    cfar_window_sums(map.data(), rows_, cols_, hw, gc_, pad, pad + rows_ * pw, po, pg);
+    for (int r = 0; r < rows_; ++r) {
+      int rank = 0;
+      const int m = extent_cells(r, 0, rank);
+      if (m < 0) continue;
+      const int r0 = std::max(0, r - gr - tr), r1 = std::min(rows_ - 1, r + gr + tr);
+      const int g0 = std::max(0, r - gr), g1 = std::min(rows_ - 1, r + gr);
+      const float* row = map.data() + r * cs;
+      if (!cfar_row_thresholds(row, po + r0 * cs, po + (r1 + 1) * cs, pg + g0 * cs, pg + (g1 + 1) * cs,
+                               alpha_by_m_[static_cast<std::size_t>(m)] / m, cols_, row_thr_.data())) {
+        continue;
+      }
+      for (int c = 0; c < cols_; ++c) {
+        const double thr = row_thr_[static_cast<std::size_t>(c)];
+        if (row[c] > thr) push(raw_, {r, c, row[c], static_cast<float>(thr)});
+      }
+    }
+  } else if (opt_.kind == cfar_kind::cell_averaging) {
     // Summed-area table over the map padded cyclically in columns: every box sum is 4 look-ups.
     const std::size_t sw = static_cast<std::size_t>(w) + 1;
     for (int r = 0; r < rows_; ++r) {

@@ -1,10 +1,12 @@
 #include "llmaterial/dsp/frame_processor.hpp"
 
 #include <fftw3.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <iomanip>
 #include <limits>
 #include <sstream>
@@ -58,6 +60,299 @@ inline cfloat cmul(cfloat a, cfloat b) {
   return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
 }
 inline float norm2(cfloat a) { return a.real() * a.real() + a.imag() * a.imag(); }
+
+// ---- hot loops --------------------------------------------------------------------------------
+// The library is built for baseline x86-64 (SSE2). The loops below are written on GCC vector
+// types and compiled twice (target_clones: an AVX2 body and the SSE2 default, picked once at load
+// time by the CPU), so the same binary runs everywhere and uses 256-bit registers where it can.
+// Both bodies do the same operations in the same order (no FMA contraction, fixed lane layout),
+// so results do not depend on the CPU.
+// (-Wpsabi: the 32-byte vector helpers are inlined, never called across an ABI boundary.)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)  // the default bodies only (to check both agree)
+#define LLM_SIMD_CLONES
+#else
+#define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+typedef float v8f __attribute__((vector_size(32)));
+typedef double v4d __attribute__((vector_size(32)));
+
+inline v8f load8(const float* p) {
+  v8f v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store8(float* p, const v8f& v) { std::memcpy(p, &v, sizeof v); }
+inline v4d load4d(const double* p) {
+  v4d v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// One chirp of one channel: y = x·w (the range-windowed chirp, kept for the DoA snapshots; y may
+// be null), z = (y − b)·c, the FFT input: b is the background's mean windowed chirp (the
+// subtraction of its spectrum moves before the range FFT, which is linear; done on the raw
+// samples the cancellation of strong clutter loses the least precision), c is the chirp's Doppler
+// window with the fftshift modulation, a complex scalar (so the Doppler window is applied before
+// the range FFT too and no pass over the spectra is needed between the two FFTs).
+// `len` floats (2N, interleaved I/Q); `w2` is the range window duplicated per component.
+// Returns the largest |component| of x (the saturation report).
+LLM_SIMD_CLONES
+float window_chirp(const float* x, const float* w2, const float* b, float* y, float* z, std::size_t len, float cr,
+                   float ci) {
+  const v8f vcr = {cr, cr, cr, cr, cr, cr, cr, cr};
+  const v8f vci = {-ci, ci, -ci, ci, -ci, ci, -ci, ci};
+  const bool real_c = ci == 0.0f;  // even L: the modulation is (−1)^l, c is real
+  v8f pk = {};
+  std::size_t i = 0;
+  for (; i + 8 <= len; i += 8) {
+    const v8f xv = load8(x + i);
+    const v8f yv = xv * load8(w2 + i);
+    if (y) store8(y + i, yv);
+    const v8f uv = yv - load8(b + i);
+    if (real_c) {
+      store8(z + i, uv * vcr);
+    } else {
+      const v8f sw = __builtin_shufflevector(uv, uv, 1, 0, 3, 2, 5, 4, 7, 6);
+      store8(z + i, uv * vcr + sw * vci);
+    }
+    const v8f ax = xv < 0 ? -xv : xv;
+    pk = pk > ax ? pk : ax;
+  }
+  float peak = 0;
+  for (int j = 0; j < 8; ++j) peak = std::max(peak, pk[j]);
+  for (; i < len; i += 2) {
+    const float yr = x[i] * w2[i], yi = x[i + 1] * w2[i + 1];
+    if (y) {
+      y[i] = yr;
+      y[i + 1] = yi;
+    }
+    const float ur = yr - b[i], ui = yi - b[i + 1];
+    z[i] = real_c ? ur * cr : ur * cr + ui * -ci;
+    z[i + 1] = real_c ? ui * cr : ui * cr + ur * ci;
+    peak = std::max({peak, std::fabs(x[i]), std::fabs(x[i + 1])});
+  }
+  return peak;
+}
+
+// window_chirp fused with the int16 decode of one per-RX block (AVX2, hand-written: GCC's
+// generic vectors do not find the pshufb/pmovsxwd/cvtdq2ps sequence). `shuffle` puts one
+// 16-byte group of 8 stream words (4 samples) into I Q I Q order (the layout's lane grouping and
+// I/Q order, formats.md §2). The arithmetic is window_chirp's, operation for operation, so the
+// result is bit-identical to decoding first; `rails` reports whether a component sits at
+// −32768 or 32767 (the caller then counts them exactly). n is a multiple of 4.
+__attribute__((target("avx2"))) float window_block_avx2(const std::byte* in, std::size_t n, __m128i shuffle,
+                                                         const float* w2, const float* b, float* y, float* z,
+                                                         float cr, float ci, bool& rails) {
+  __m128i vmax = _mm_set1_epi16(-32768), vmin = _mm_set1_epi16(32767);
+  const __m256 vcr = _mm256_set1_ps(cr);
+  const __m256 vci = _mm256_setr_ps(-ci, ci, -ci, ci, -ci, ci, -ci, ci);
+  const bool real_c = ci == 0.0f;
+  for (std::size_t i = 0; i < n; i += 4) {
+    const __m128i w = _mm_loadu_si128(reinterpret_cast<const __m128i*>(in + 4 * i));
+    vmax = _mm_max_epi16(vmax, w);
+    vmin = _mm_min_epi16(vmin, w);
+    const __m256 x = _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(_mm_shuffle_epi8(w, shuffle)));
+    const __m256 yv = _mm256_mul_ps(x, _mm256_loadu_ps(w2 + 2 * i));
+    if (y) _mm256_storeu_ps(y + 2 * i, yv);
+    const __m256 uv = _mm256_sub_ps(yv, _mm256_loadu_ps(b + 2 * i));
+    if (real_c) {
+      _mm256_storeu_ps(z + 2 * i, _mm256_mul_ps(uv, vcr));
+    } else {
+      const __m256 sw = _mm256_permute_ps(uv, 0xB1);
+      _mm256_storeu_ps(z + 2 * i, _mm256_add_ps(_mm256_mul_ps(uv, vcr), _mm256_mul_ps(sw, vci)));
+    }
+  }
+  // Horizontal max/min of the eight words.
+  __m128i mx = _mm_max_epi16(vmax, _mm_shuffle_epi32(vmax, 0x4E));
+  mx = _mm_max_epi16(mx, _mm_shuffle_epi32(mx, 0xB1));
+  mx = _mm_max_epi16(mx, _mm_shufflelo_epi16(mx, 0xB1));
+  __m128i mn = _mm_min_epi16(vmin, _mm_shuffle_epi32(vmin, 0x4E));
+  mn = _mm_min_epi16(mn, _mm_shuffle_epi32(mn, 0xB1));
+  mn = _mm_min_epi16(mn, _mm_shufflelo_epi16(mn, 0xB1));
+  const int hi = static_cast<std::int16_t>(_mm_extract_epi16(mx, 0));
+  const int lo = static_cast<std::int16_t>(_mm_extract_epi16(mn, 0));
+  rails = hi == 32767 || lo == -32768;
+  return static_cast<float>(std::max(std::abs(hi), std::abs(lo)));
+}
+
+// pshufb control for window_block_avx2: output word j ← input word order[j].
+__m128i word_shuffle(const int (&order)[8]) {
+  alignas(16) std::int8_t b[16];
+  for (int j = 0; j < 8; ++j) {
+    b[2 * j] = static_cast<std::int8_t>(2 * order[j]);
+    b[2 * j + 1] = static_cast<std::int8_t>(2 * order[j] + 1);
+  }
+  return _mm_load_si128(reinterpret_cast<const __m128i*>(b));
+}
+
+// The shuffle for a per-RX block layout, or false for the channel-interleaved ones.
+bool block_shuffle(const capture_layout& layout, __m128i& out) {
+  if (layout.interleaved) return false;
+  const bool q = layout.iq == iq_order::q_first;
+  static constexpr int delaned_i[8] = {0, 1, 2, 3, 4, 5, 6, 7}, delaned_q[8] = {1, 0, 3, 2, 5, 4, 7, 6};
+  static constexpr int raw2_i[8] = {0, 2, 1, 3, 4, 6, 5, 7}, raw2_q[8] = {2, 0, 3, 1, 6, 4, 7, 5};
+  static constexpr int raw4_i[8] = {0, 4, 1, 5, 2, 6, 3, 7}, raw4_q[8] = {4, 0, 5, 1, 6, 2, 7, 3};
+  if (layout.lanes == lane_layout::delaned) out = word_shuffle(q ? delaned_q : delaned_i);
+  else if (layout.num_lanes == 2) out = word_shuffle(q ? raw2_q : raw2_i);
+  else if (layout.num_lanes == 4) out = word_shuffle(q ? raw4_q : raw4_i);
+  else return false;
+  return true;
+}
+
+bool cpu_has_avx2() {
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)
+  return false;
+#else
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+#endif
+}
+
+// rd[i] = (first ? 0 : rd[i]) + |c[i]|² over `n` complex values.
+LLM_SIMD_CLONES
+void accumulate_power(const cfloat* c, float* rd, std::size_t n, bool first) {
+  const float* f = reinterpret_cast<const float*>(c);
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
+    const v8f a2 = a * a, b2 = b * b;
+    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 4, 6, 8, 10, 12, 14);
+    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 5, 7, 9, 11, 13, 15);
+    const v8f p = re + im;
+    store8(rd + i, first ? p : load8(rd + i) + p);
+  }
+  for (; i < n; ++i) rd[i] = (first ? 0.0f : rd[i]) + norm2(c[i]);
+}
+
+// accumulate_power with the RD cells of each group of 8 in the order 0 1 4 5 2 3 6 7 (what the
+// in-lane shuffles give, without the cross-lane ones); unpermute_groups restores the order once
+// after the last channel. The tail beyond the last full group stays in natural order.
+LLM_SIMD_CLONES
+void accumulate_power_grouped(const cfloat* c, float* rd, std::size_t n, bool first) {
+  const float* f = reinterpret_cast<const float*>(c);
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
+    const v8f a2 = a * a, b2 = b * b;
+    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 8, 10, 4, 6, 12, 14);
+    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 9, 11, 5, 7, 13, 15);
+    const v8f p = re + im;
+    store8(rd + i, first ? p : load8(rd + i) + p);
+  }
+  for (; i < n; ++i) rd[i] = (first ? 0.0f : rd[i]) + norm2(c[i]);
+}
+
+void unpermute_groups(float* rd, std::size_t n) {
+  for (std::size_t i = 0; i + 8 <= n; i += 8) {
+    std::swap(rd[i + 2], rd[i + 4]);
+    std::swap(rd[i + 3], rd[i + 5]);
+  }
+}
+
+// out[i] = |c[i]|²·scale over `n` complex values.
+LLM_SIMD_CLONES
+void scaled_power(const cfloat* c, float* out, std::size_t n, float scale) {
+  const float* f = reinterpret_cast<const float*>(c);
+  const v8f vs = {scale, scale, scale, scale, scale, scale, scale, scale};
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
+    const v8f a2 = a * a, b2 = b * b;
+    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 4, 6, 8, 10, 12, 14);
+    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 5, 7, 9, 11, 13, 15);
+    store8(out + i, (re + im) * vs);
+  }
+  for (; i < n; ++i) out[i] = norm2(c[i]) * scale;
+}
+
+// Σ_i x[i]·k[i] (no conjugation) over n complex samples, with the kernel given as its real and
+// imaginary parts each duplicated per component (kr2 = kr0 kr0 kr1 kr1 ...): two products per
+// component, no shuffles in the loop.
+LLM_SIMD_CLONES
+cfloat dot_kernel(const cfloat* xc, const float* kr2, const float* ki2, std::size_t n) {
+  const float* x = reinterpret_cast<const float*>(xc);
+  const std::size_t len = 2 * n;
+  v8f a0 = {}, a1 = {}, b0 = {}, b1 = {};
+  std::size_t i = 0;
+  for (; i + 16 <= len; i += 16) {
+    const v8f x0 = load8(x + i), x1 = load8(x + i + 8);
+    a0 += x0 * load8(kr2 + i);
+    a1 += x1 * load8(kr2 + i + 8);
+    b0 += x0 * load8(ki2 + i);
+    b1 += x1 * load8(ki2 + i + 8);
+  }
+  const v8f a = a0 + a1, b = b0 + b1;  // a = [xr·kr, xi·kr], b = [xr·ki, xi·ki] per sample
+  float re = 0, im = 0;
+  for (int j = 0; j < 8; j += 2) {
+    re += a[j] - b[j + 1];
+    im += a[j + 1] + b[j];
+  }
+  for (; i < len; i += 2) {
+    re += x[i] * kr2[i] - x[i + 1] * ki2[i];
+    im += x[i + 1] * kr2[i] + x[i] * ki2[i];
+  }
+  return {re, im};
+}
+
+// dot_kernel of four rows at once (rows x + r·stride, r = 0..3), sharing the kernel loads.
+LLM_SIMD_CLONES
+void dot_kernel4(const cfloat* xc, std::size_t stride, const float* kr2, const float* ki2, std::size_t n, cfloat* out) {
+  const float* x = reinterpret_cast<const float*>(xc);
+  const std::size_t len = 2 * n, st = 2 * stride;
+  v8f a[4] = {}, b[4] = {};
+  std::size_t i = 0;
+  for (; i + 8 <= len; i += 8) {
+    const v8f kr = load8(kr2 + i), ki = load8(ki2 + i);
+    for (int r = 0; r < 4; ++r) {
+      const v8f xv = load8(x + r * st + i);
+      a[r] += xv * kr;
+      b[r] += xv * ki;
+    }
+  }
+  for (int r = 0; r < 4; ++r) {
+    float re = 0, im = 0;
+    for (int j = 0; j < 8; j += 2) {
+      re += a[r][j] - b[r][j + 1];
+      im += a[r][j + 1] + b[r][j];
+    }
+    const float* xr = x + r * st;
+    for (std::size_t t = i; t < len; t += 2) {
+      re += xr[t] * kr2[t] - xr[t + 1] * ki2[t];
+      im += xr[t + 1] * kr2[t] + xr[t] * ki2[t];
+    }
+    out[r] = {re, im};
+  }
+}
+
+// Σ_{m=1}^{n−1} (re[m]·cos(mθ) − im[m]·sin(mθ))·... with e^{jmθ} = (c1, s1)^m: eight independent
+// phasor chains (two vectors of four, each advanced by e^{j8θ}), so the loop is throughput- rather
+// than latency-bound. `re`, `im` hold n + 8 doubles (zero beyond n).
+LLM_SIMD_CLONES
+double trig_sum(const double* re, const double* im, int n, double c1, double s1) {
+  double er[8], ei[8];
+  er[0] = c1;
+  ei[0] = s1;
+  for (int j = 1; j < 8; ++j) {
+    er[j] = er[j - 1] * c1 - ei[j - 1] * s1;
+    ei[j] = er[j - 1] * s1 + ei[j - 1] * c1;
+  }
+  const double c8 = er[7], s8 = ei[7];
+  v4d r0 = load4d(er), r1 = load4d(er + 4), i0 = load4d(ei), i1 = load4d(ei + 4);
+  const v4d vc = {c8, c8, c8, c8}, vs = {s8, s8, s8, s8};
+  v4d acc0 = {}, acc1 = {};
+  for (int m = 1; m < n; m += 8) {
+    acc0 += load4d(re + m) * r0 - load4d(im + m) * i0;
+    acc1 += load4d(re + m + 4) * r1 - load4d(im + m + 4) * i1;
+    const v4d t0 = r0 * vc - i0 * vs, t1 = r1 * vc - i1 * vs;
+    i0 = r0 * vs + i0 * vc;
+    i1 = r1 * vs + i1 * vc;
+    r0 = t0;
+    r1 = t1;
+  }
+  const v4d acc = acc0 + acc1;
+  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+}
 
 // Median of Gamma(K, 1): the noise fallback converts a median of Gamma(K)-distributed cells to
 // their mean (K = 1 gives the familiar median/ln 2).
@@ -159,8 +454,12 @@ struct frame_processor::impl {
   std::vector<int> az;           // azimuth channels, sorted by x
   std::vector<int> az_index;     // their positions on the FFT grid
   linear_array az_array;
+  std::optional<doa_grid> grid;  // the default doa_options grid on az_array (config-only work)
   double az_spacing_m = 0;
   std::vector<int> ra_bins;      // FFT bin of each RA column
+  // ra_bins as runs of consecutive bins: columns [run_col[j], run_col[j + 1]) are bins
+  // run_bin[j], run_bin[j] + 1, ... (two runs: the negative then the non-negative frequencies).
+  std::vector<int> run_col, run_bin;
   std::vector<double> ra_u;      // u = sinθ of each RA column
   std::vector<float> range_win;
   std::vector<float> range_win2;  // the range window duplicated per I/Q component
@@ -168,10 +467,29 @@ struct frame_processor::impl {
   std::vector<cfloat> dmod;      // Doppler window × fftshift modulation
   window_gains rg, dg;
 
-  fft_buffer windowed, range, doppler, dop_in, ra_in, ra_out, det_in, det_out;
-  fft_buffer z_in, z_time, z_pad, z_pad_f, ac_in, ac_out;  // sub-bin range refinement
+  // windowed: range-windowed chirps (channel × loop × sample) of the azimuth channels, for the
+  // DoA snapshots; block: one channel's FFT work block (loop × sample, then range FFT in place);
+  // doppler: channel × range × Doppler; range: per-loop range spectra, only filled on demand
+  // (Capon RA map).
+  fft_buffer windowed, range, doppler, block, block2, ra_in, ra_out, det_in, det_out;
+  int block_stride = 0;  // row stride of block2 (range spectra, loop × range), N + 4
+  // Sub-bin range refinement: z_in = the RD cube's row at the target's Doppler bin / N, z_time
+  // its IDFT, z_pad = z_time·e^{−jπn/N} (half_bin), z_pad_f its DFT (the odd bins of the 2N-point
+  // DFT), ac_in/ac_out the channel-summed 2N-point power spectrum and its autocorrelation.
+  fft_buffer z_in, z_time, z_pad, z_pad_f, ac_in, ac_out;
+  std::vector<cfloat> half_bin;
+  radar_config cfg;                             // for process_capture's layout check
+  std::optional<capture_layout> checked_layout;  // the last layout validate_layout accepted
+  fft_buffer row;                               // one decoded chirp (process_capture)
+  std::vector<cfloat> staging;                  // a decoded frame (interleaved layouts only)
   fftwf_plan range_plan = nullptr, doppler_plan = nullptr, ra_plan = nullptr, det_plan = nullptr;
+  fftwf_plan range_oop_plan = nullptr;  // windowed → range, for the Capon RA map
   fftwf_plan z_plan = nullptr, z_pad_plan = nullptr, ac_plan = nullptr;
+  std::vector<std::uint8_t> keep_windowed;  // per channel: an azimuth channel (DoA, Capon RA map)
+  // The zero-Doppler column of `doppler` (channel × range), copied while each channel's block is
+  // still in L2: the RA map and a static target's sub-bin range read it contiguously.
+  fft_buffer zd_col;
+  bool range_valid = false;                 // `range` holds the last frame's spectra
 
   bool has_bg = false;
   std::vector<cfloat> bg_time, bg_spec;
@@ -184,9 +502,14 @@ struct frame_processor::impl {
 
   // measurement scratch
   std::vector<cfloat> kernel, snap;
-  std::vector<std::complex<double>> rho;  // channel-summed autocorrelation of z, lags 0..N−1
+  std::vector<float> kernel_re2, kernel_im2;  // the kernel's parts, each duplicated per component
+  // Channel-summed autocorrelation of z, lags 0..N−1, as real and imaginary parts (zero-padded
+  // by 8 for trig_sum).
+  std::vector<double> rho_re, rho_im;
+  std::vector<float> ac_sum;  // Σ_v |DFT_2N(z_v)|²
   std::vector<cfloat> bg_k;
-  std::vector<float> base_mask, mask;  // 1 = may serve as a noise cell
+  std::vector<std::uint8_t> base_mask, mask;  // 1 = may serve as a noise cell
+  std::vector<int> base_runs;  // [begin, end) column pairs allowed in a noise row of base_mask
   std::vector<std::uint8_t> row_excl;
   mutable std::vector<float> scratch;
   std::vector<cfloat> slot_comp;
@@ -195,7 +518,7 @@ struct frame_processor::impl {
 
   ~impl() {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
-    for (auto* p : {range_plan, doppler_plan, ra_plan, det_plan, z_plan, z_pad_plan, ac_plan}) {
+    for (auto* p : {range_plan, doppler_plan, ra_plan, det_plan, range_oop_plan, z_plan, z_pad_plan, ac_plan}) {
       if (p) fftwf_destroy_plan(p);
     }
   }
@@ -213,29 +536,28 @@ struct frame_processor::impl {
   }
   // e^{−j2π·kf·n/N}, by a double-precision recurrence (no sincos per sample).
   void fill_kernel(double kf) {
-    const std::complex<double> rot = std::polar(1.0, -two_pi * kf / n);
-    std::complex<double> w = 1.0;
+    const double rr = std::cos(-two_pi * kf / n), ri = std::sin(-two_pi * kf / n);
+    double wr = 1.0, wi = 0.0;
     for (int i = 0; i < n; ++i) {
-      kernel[static_cast<std::size_t>(i)] = cfloat(w);
-      w *= rot;
-      if ((i & 63) == 63) w = std::polar(1.0, -two_pi * kf * (i + 1) / n);  // bound rounding drift
+      const cfloat k(static_cast<float>(wr), static_cast<float>(wi));
+      kernel[static_cast<std::size_t>(i)] = k;
+      kernel_re2[2 * static_cast<std::size_t>(i)] = kernel_re2[2 * static_cast<std::size_t>(i) + 1] = k.real();
+      kernel_im2[2 * static_cast<std::size_t>(i)] = kernel_im2[2 * static_cast<std::size_t>(i) + 1] = k.imag();
+      const double t = wr * rr - wi * ri;
+      wi = wr * ri + wi * rr;
+      wr = t;
+      if ((i & 63) == 63) {  // bound rounding drift
+        const double a = -two_pi * kf * (i + 1) / n;
+        wr = std::cos(a);
+        wi = std::sin(a);
+      }
     }
   }
   // Σ_v |DTFT of z_v at kf|² = Σ_m ρ[m]·e^{−j2π·kf·m/N} = ρ₀ + 2·Re Σ_{m≥1} ρ_m·e^{−j2π·kf·m/N}:
   // the RD power at (fractional range, this Doppler bin) from N lags instead of V·N samples.
   double dtft_power(double kf) const {
-    // Plain real arithmetic: std::complex's operator* takes a NaN-recovery branch per product.
     const double ang = -two_pi * kf / n;
-    const double cr = std::cos(ang), ci = std::sin(ang);
-    double er = cr, ei = ci, acc = 0;
-    for (int m = 1; m < n; ++m) {
-      const auto& r = rho[static_cast<std::size_t>(m)];
-      acc += r.real() * er - r.imag() * ei;
-      const double t = er * cr - ei * ci;
-      ei = er * ci + ei * cr;
-      er = t;
-    }
-    return rho[0].real() + 2.0 * acc;
+    return rho_re[0] + 2.0 * trig_sum(rho_re.data(), rho_im.data(), n, std::cos(ang), std::sin(ang));
   }
   double angle_of_u(double u) const { return std::asin(std::clamp(u, -1.0, 1.0)) * 180.0 / pi; }
   // Bartlett angle of one RD cell from the zero-padded FFT (parabolic interpolation in dB).
@@ -350,6 +672,17 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
     }
   }
   if (s.ra_bins.empty()) s.angle_axis.assign(1, 0.0);
+  for (std::size_t c = 0; c < s.ra_bins.size(); ++c) {
+    if (c == 0 || s.ra_bins[c] != s.ra_bins[c - 1] + 1) {
+      s.run_col.push_back(static_cast<int>(c));
+      s.run_bin.push_back(s.ra_bins[c]);
+    }
+  }
+  s.run_col.push_back(static_cast<int>(s.ra_bins.size()));
+  if (s.az.size() >= 2) {
+    auto g = doa_grid::create(s.az_array, doa_options{});
+    if (g) s.grid.emplace(std::move(*g));
+  }
 
   s.range_win = make_window(o.range_window, s.n);
   for (float w : s.range_win) s.range_win2.insert(s.range_win2.end(), {w, w});
@@ -359,15 +692,24 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
   s.dmod.resize(static_cast<std::size_t>(s.l));
   for (int i = 0; i < s.l; ++i) {
     // Multiplying by e^{j2π·(L/2)·l/L} shifts the spectrum by L/2: index L/2 becomes zero Doppler.
+    // For even L that is (−1)^l, exactly real (the polar form would leave ~1e-16 imaginary parts).
+    const double w = s.doppler_win[static_cast<std::size_t>(i)];
     s.dmod[static_cast<std::size_t>(i)] =
-        cfloat(std::polar(static_cast<double>(s.doppler_win[static_cast<std::size_t>(i)]), two_pi * s.zd * i / s.l));
+        s.l % 2 == 0 ? cfloat(static_cast<float>(i % 2 ? -w : w), 0.0f) : cfloat(std::polar(w, two_pi * s.zd * i / s.l));
   }
 
   const std::size_t cube = static_cast<std::size_t>(s.l) * s.v * s.n;
   s.windowed = fft_buffer(cube);
   s.range = fft_buffer(cube);
   s.doppler = fft_buffer(cube);
-  s.dop_in = fft_buffer(static_cast<std::size_t>(s.l) * s.n);  // one channel
+  s.block = fft_buffer(static_cast<std::size_t>(s.l) * s.n);  // one channel
+  s.block_stride = s.n + 4;
+  s.block2 = fft_buffer(static_cast<std::size_t>(s.l) * s.block_stride);
+  s.row = fft_buffer(static_cast<std::size_t>(s.n));
+  s.zd_col = fft_buffer(static_cast<std::size_t>(s.v) * s.n);
+  s.cfg = cfg;
+  s.keep_windowed.assign(static_cast<std::size_t>(s.v), 0);
+  for (int ch : s.az) s.keep_windowed[static_cast<std::size_t>(ch)] = 1;
   s.ra_in = fft_buffer(static_cast<std::size_t>(s.n) * s.m);
   s.ra_out = fft_buffer(static_cast<std::size_t>(s.n) * s.m);
   s.det_in = fft_buffer(static_cast<std::size_t>(s.m));
@@ -375,8 +717,9 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
   const std::size_t vn = static_cast<std::size_t>(s.v) * s.n;
   s.z_in = fft_buffer(vn);
   s.z_time = fft_buffer(vn);
-  s.z_pad = fft_buffer(2 * vn);
-  s.z_pad_f = fft_buffer(2 * vn);
+  s.z_pad = fft_buffer(vn);
+  s.z_pad_f = fft_buffer(vn);
+  for (int i = 0; i < s.n; ++i) s.half_bin.push_back(cfloat(std::polar(1.0, -pi * i / s.n)));
   s.ac_in = fft_buffer(2 * static_cast<std::size_t>(s.n));
   s.ac_out = fft_buffer(2 * static_cast<std::size_t>(s.n));
   {
@@ -388,29 +731,36 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
     // cube through memory once per step. Blocks whose size breaks SIMD alignment plan unaligned.
     const std::size_t block_bytes = static_cast<std::size_t>(s.l) * s.n * sizeof(cfloat);
     const unsigned bflags = flags | (block_bytes % 64 ? FFTW_UNALIGNED : 0u);
-    s.range_plan = fftwf_plan_many_dft(1, &nn, s.l, fc(s.windowed.data()), nullptr, 1, s.n,
-                                       fc(s.range.data()), nullptr, 1, s.n, FFTW_FORWARD, bflags);
-    // Reads the loop × range block with stride N and writes range × Doppler: FFTW does the corner
-    // turn inside the transform, as fast as a contiguous plan (measured) and without a copy pass.
-    s.doppler_plan = fftwf_plan_many_dft(1, &ll, s.n, fc(s.dop_in.data()), nullptr, s.n, 1,
+    // Range FFT from the windowed block into a second L2-resident block (out of place: FFTW's
+    // in-place batched plan copies through a buffer), whose rows are padded by 4 samples: the
+    // Doppler FFT reads it down the columns, and a power-of-two row stride (2 KB for N = 256)
+    // maps all 32 rows of a column onto the same few L1 sets (measured: 32 → 26 µs per frame).
+    const int rs = s.block_stride;
+    s.range_plan = fftwf_plan_many_dft(1, &nn, s.l, fc(s.block.data()), nullptr, 1, s.n,
+                                       fc(s.block2.data()), nullptr, 1, rs, FFTW_FORWARD, flags);
+    // Reads the loop × range block down its columns and writes range × Doppler: FFTW does the
+    // corner turn inside the transform, as fast as a contiguous plan and without a copy pass.
+    s.doppler_plan = fftwf_plan_many_dft(1, &ll, s.n, fc(s.block2.data()), nullptr, rs, 1,
                                          fc(s.doppler.data()), nullptr, 1, s.l, FFTW_FORWARD, bflags);
+    s.range_oop_plan = fftwf_plan_many_dft(1, &nn, s.l, fc(s.windowed.data()), nullptr, 1, s.n,
+                                           fc(s.range.data()), nullptr, 1, s.n, FFTW_FORWARD, bflags);
     s.ra_plan = fftwf_plan_many_dft(1, &mm, s.n, fc(s.ra_in.data()), nullptr, 1, s.m, fc(s.ra_out.data()),
                                     nullptr, 1, s.m, FFTW_BACKWARD, flags);
     s.det_plan = fftwf_plan_dft_1d(s.m, fc(s.det_in.data()), fc(s.det_out.data()), FFTW_BACKWARD, flags);
     int n2 = 2 * s.n;
     s.z_plan = fftwf_plan_many_dft(1, &nn, s.v, fc(s.z_in.data()), nullptr, 1, s.n, fc(s.z_time.data()), nullptr,
                                    1, s.n, FFTW_BACKWARD, flags);
-    s.z_pad_plan = fftwf_plan_many_dft(1, &n2, s.v, fc(s.z_pad.data()), nullptr, 1, n2, fc(s.z_pad_f.data()),
-                                       nullptr, 1, n2, FFTW_FORWARD, flags);
+    s.z_pad_plan = fftwf_plan_many_dft(1, &nn, s.v, fc(s.z_pad.data()), nullptr, 1, s.n, fc(s.z_pad_f.data()),
+                                       nullptr, 1, s.n, FFTW_FORWARD, flags);
     s.ac_plan = fftwf_plan_dft_1d(n2, fc(s.ac_in.data()), fc(s.ac_out.data()), FFTW_BACKWARD, flags);
   }
-  if (!s.range_plan || !s.doppler_plan || !s.ra_plan || !s.det_plan || !s.z_plan || !s.z_pad_plan || !s.ac_plan) {
+  if (!s.range_plan || !s.doppler_plan || !s.range_oop_plan || !s.ra_plan || !s.det_plan || !s.z_plan ||
+      !s.z_pad_plan || !s.ac_plan) {
     return fail(error_kind::internal, "FFTW could not plan the transforms");
   }
   // FFTW_MEASURE scribbles on the arrays; the zero padding of the angle FFT inputs must be real zeros.
   s.ra_in.zero();
   s.det_in.zero();
-  s.z_pad.zero();
 
   s.bg_time.assign(static_cast<std::size_t>(s.v) * s.n, cfloat{});
   s.bg_spec.assign(static_cast<std::size_t>(s.v) * s.n, cfloat{});
@@ -433,11 +783,15 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
   for (int dd = 0; dd < s.l; ++dd) s.velocity_axis.push_back((dd - s.zd) * s.velocity_bin_mps);
 
   s.kernel.assign(static_cast<std::size_t>(s.n), cfloat{});
-  s.rho.assign(static_cast<std::size_t>(s.n), 0.0);
+  s.kernel_re2.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
+  s.kernel_im2.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
+  s.ac_sum.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
+  s.rho_re.assign(static_cast<std::size_t>(s.n) + 8, 0.0);
+  s.rho_im.assign(static_cast<std::size_t>(s.n) + 8, 0.0);
   s.snap.assign(s.az.size() * static_cast<std::size_t>(s.l), cfloat{});
   s.bg_k.assign(s.az.size(), cfloat{});
   s.scratch.assign(static_cast<std::size_t>(s.n) * s.l, 0.0f);
-  s.mask.assign(static_cast<std::size_t>(s.n) * s.l, 0.0f);
+  s.mask.assign(static_cast<std::size_t>(s.n) * s.l, 0);
   s.row_excl.assign(static_cast<std::size_t>(s.n), 0);
   // Noise cells: inside the noise range interval and away from zero Doppler, where static
   // clutter (and the static target) lives.
@@ -446,16 +800,23 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
                                               : (d.max_range_usable_m > 0 ? d.max_range_usable_m : s.n * s.range_bin_m);
   s.noise_row0 = std::clamp(static_cast<int>(std::ceil(r_lo / s.range_bin_m - 1e-9)), 0, s.n - 1);
   s.noise_row1 = std::clamp(static_cast<int>(std::floor(r_hi / s.range_bin_m + 1e-9)), s.noise_row0, s.n - 1);
-  s.base_mask.assign(static_cast<std::size_t>(s.n) * s.l, 1.0f);
+  s.base_mask.assign(static_cast<std::size_t>(s.n) * s.l, 1);
   for (int k = 0; k < s.n; ++k) {
     for (int dd = 0; dd < s.l; ++dd) {
       int dz = std::abs(dd - s.zd);
       dz = std::min(dz, s.l - dz);
       if (k < s.noise_row0 || k > s.noise_row1 || dz <= o.zero_doppler_guard) {
-        s.base_mask[static_cast<std::size_t>(k) * s.l + dd] = 0.0f;
+        s.base_mask[static_cast<std::size_t>(k) * s.l + dd] = 0;
       }
     }
   }
+  for (int dd = 0; dd < s.l; ++dd) {  // the allowed columns of a noise row, as runs
+    const bool ok = s.base_mask[static_cast<std::size_t>(s.noise_row0) * s.l + dd] != 0;
+    const bool prev = dd > 0 && s.base_mask[static_cast<std::size_t>(s.noise_row0) * s.l + dd - 1] != 0;
+    if (ok && !prev) s.base_runs.push_back(dd);
+    if (!ok && prev) s.base_runs.push_back(dd);
+  }
+  if (s.base_runs.size() % 2) s.base_runs.push_back(s.l);
   s.median_to_mean = co.looks / gamma_median(co.looks);
 
   frame_processor fp(std::move(p));
@@ -491,6 +852,45 @@ void frame_processor::clear_background() {
 
 bool frame_processor::has_background() const { return p_->has_bg; }
 
+// Channel by channel, in one L2-resident work block: (range window, minus the background's mean
+// windowed chirp) × (Doppler window with the fftshift modulation, a complex scalar per chirp) →
+// range FFT → Doppler FFT (strided in, range × Doppler out) → accumulate the RD map. The range
+// FFT is linear, so subtracting the background's spectrum and applying the Doppler window after
+// it (the textbook order, numpy_chain.py's) equals doing both before it; this way one pass over
+// the samples feeds both FFTs. `chirp(lp, ch)` gives the interleaved I/Q floats of one chirp of
+// one channel. Layouts: windowed is channel × loop × sample, doppler is channel × range × Doppler.
+template <class Chirp>
+void frame_processor::impl_run(impl& s, Chirp&& chirp) {
+  impl_run_fused(s, [&](int lp, int ch, const float* b, float* y, float* z, cfloat c) {
+    return window_chirp(chirp(lp, ch), s.range_win2.data(), b, y, z, 2 * static_cast<std::size_t>(s.n), c.real(), c.imag());
+  });
+}
+
+// `window(lp, ch, b, y, z, c)` windows one chirp (window_chirp's contract) and returns its peak.
+template <class Window>
+void frame_processor::impl_run_fused(impl& s, Window&& window) {
+  const std::size_t nn = static_cast<std::size_t>(s.n), ll = static_cast<std::size_t>(s.l);
+  const std::size_t blk = nn * ll;
+  float peak = 0;
+  for (int ch = 0; ch < s.v; ++ch) {
+    cfloat* win = s.keep_windowed[static_cast<std::size_t>(ch)] ? s.windowed.data() + ch * blk : nullptr;
+    cfloat* dop = s.doppler.data() + ch * blk;
+    const float* b = reinterpret_cast<const float*>(s.bg_time.data() + ch * nn);
+    for (int lp = 0; lp < s.l; ++lp) {
+      peak = std::max(peak, window(lp, ch, b, win ? reinterpret_cast<float*>(win + lp * nn) : nullptr,
+                                   reinterpret_cast<float*>(s.block.data() + lp * nn), s.dmod[static_cast<std::size_t>(lp)]));
+    }
+    fftwf_execute(s.range_plan);
+    fftwf_execute_dft(s.doppler_plan, fc(s.block2.data()), fc(dop));
+    accumulate_power_grouped(dop, s.rd.values.data(), blk, ch == 0);
+    cfloat* zc = s.zd_col.data() + ch * nn;
+    for (std::size_t k = 0; k < nn; ++k) zc[k] = dop[k * ll + static_cast<std::size_t>(s.zd)];
+  }
+  unpermute_groups(s.rd.values.data(), blk);
+  s.range_valid = false;
+  s.peak_adc = peak;
+}
+
 result<void> frame_processor::process(std::span<const cfloat> frame) {
   impl& s = *p_;
   const std::size_t cube = static_cast<std::size_t>(s.l) * s.v * s.n;
@@ -499,46 +899,65 @@ result<void> frame_processor::process(std::span<const cfloat> frame) {
                                                   std::to_string(s.l) + " loops x " + std::to_string(s.v) +
                                                   " channels x " + std::to_string(s.n) + " samples");
   }
-  // Channel by channel: window → range FFT → corner turn (with background subtraction and the
-  // Doppler window) → Doppler FFT → accumulate the RD map. Layouts: windowed/range are
-  // channel × loop × sample, doppler is channel × range × Doppler.
-  const std::size_t nn = static_cast<std::size_t>(s.n), ll = static_cast<std::size_t>(s.l);
-  const std::size_t blk = nn * ll;
-  float peak = 0;
-  std::fill(s.rd.values.begin(), s.rd.values.end(), 0.0f);
-  for (int ch = 0; ch < s.v; ++ch) {
-    cfloat* win = s.windowed.data() + ch * blk;
-    cfloat* rng = s.range.data() + ch * blk;
-    cfloat* dop = s.doppler.data() + ch * blk;
-    // 1. Window (as a float loop over interleaved I/Q, so it vectorises) and note the largest
-    //    ADC component for the saturation report.
-    for (int lp = 0; lp < s.l; ++lp) {
-      const float* x = reinterpret_cast<const float*>(frame.data() + (static_cast<std::size_t>(lp) * s.v + ch) * nn);
-      float* y = reinterpret_cast<float*>(win + lp * nn);
-      const float* w2 = s.range_win2.data();
-      for (std::size_t i = 0; i < 2 * nn; ++i) y[i] = x[i] * w2[i];
-      peak = std::max(peak, Eigen::Map<const Eigen::ArrayXf>(x, static_cast<Eigen::Index>(2 * nn)).abs().maxCoeff());
-    }
-    // 2. Range FFT of the channel's chirps.
-    fftwf_execute_dft(s.range_plan, fc(win), fc(rng));
-    // 3. Subtract the empty scene's mean spectrum from every chirp and apply the Doppler window
-    //    with its fftshift modulation (a contiguous, vectorisable pass).
-    //    The range spectra themselves stay untouched for the Capon RA map.
-    //    (Eigen's complex packets vectorise this; GCC's loop over interleaved floats does not.)
-    using carray = Eigen::Map<Eigen::ArrayXcf>;
-    using const_carray = Eigen::Map<const Eigen::ArrayXcf>;
-    const Eigen::Index en = s.n;
-    const const_carray bg(s.bg_spec.data() + ch * nn, en);
-    for (int lp = 0; lp < s.l; ++lp) {
-      carray(s.dop_in.data() + lp * nn, en) = (const_carray(rng + lp * nn, en) - bg) * s.dmod[static_cast<std::size_t>(lp)];
-    }
-    // 4. Doppler FFT per range bin, transposing into the channel's range × Doppler block.
-    fftwf_execute_dft(s.doppler_plan, fc(s.dop_in.data()), fc(dop));
-    // 5. RD map: non-coherent sum over virtual channels.
-    Eigen::Map<Eigen::ArrayXf>(s.rd.values.data(), static_cast<Eigen::Index>(blk)) +=
-        const_carray(dop, static_cast<Eigen::Index>(blk)).abs2();
+  const std::size_t nn = static_cast<std::size_t>(s.n);
+  const auto at = [&](int lp, int ch) { return frame.data() + (static_cast<std::size_t>(lp) * s.v + ch) * nn; };
+  impl_run(s, [&](int lp, int ch) { return reinterpret_cast<const float*>(at(lp, ch)); });
+  return detect_frame();
+}
+
+result<std::size_t> frame_processor::process_capture(std::span<const std::byte> bytes, const capture_layout& layout) {
+  impl& s = *p_;
+  if (!s.checked_layout || !(*s.checked_layout == layout)) {
+    auto ok = validate_layout(s.cfg, layout);
+    if (!ok) return tl::unexpected(ok.error());
+    s.checked_layout = layout;
   }
-  s.peak_adc = peak;
+  const std::size_t cube = static_cast<std::size_t>(s.l) * s.v * s.n;
+  if (bytes.size() != 4 * cube) {
+    return fail(error_kind::invalid_capture, (s.cfg.source.empty() ? std::string("<cfg>") : s.cfg.source) +
+                                                 ": process_capture got " + std::to_string(bytes.size()) +
+                                                 " bytes; one frame is " + std::to_string(4 * cube) + " bytes (" +
+                                                 std::to_string(s.l) + " loops x " + std::to_string(s.v) +
+                                                 " channels x " + std::to_string(s.n) + " samples x 4 bytes)");
+  }
+  const auto decode_row = detail::block_row_decoder_for(layout);
+  if (!decode_row) {
+    // Channel-interleaved: one RX's samples are spread over the chirp; decode the frame first.
+    if (s.staging.size() != cube) s.staging.resize(cube);
+    auto clipped = decode_frame(bytes, s.cfg, layout, s.staging);
+    if (!clipped) return tl::unexpected(clipped.error());
+    auto r = process(s.staging);
+    if (!r) return tl::unexpected(r.error());
+    return *clipped;
+  }
+  // Per-RX blocks: the chirp of (loop, channel) is the contiguous block at (loop·V + channel)·4N
+  // bytes (formats.md §2: chirps in loop × slot order, RX blocks within). With AVX2 it is decoded
+  // and windowed in one pass; otherwise decoded into a small L1-resident row (capture_codec's
+  // decoder) and windowed from there. Both give the same bits.
+  std::size_t clipped = 0;
+  const std::size_t nn = static_cast<std::size_t>(s.n);
+  const auto at = [&](int lp, int ch) { return bytes.data() + (static_cast<std::size_t>(lp) * s.v + ch) * 4 * nn; };
+  __m128i shuffle;
+  if (cpu_has_avx2() && nn % 4 == 0 && block_shuffle(layout, shuffle)) {
+    impl_run_fused(s, [&](int lp, int ch, const float* b, float* y, float* z, cfloat c) {
+      bool rails = false;
+      const float pk = window_block_avx2(at(lp, ch), nn, shuffle, s.range_win2.data(), b, y, z, c.real(), c.imag(), rails);
+      if (rails) clipped += decode_row(at(lp, ch), s.row.data(), nn);  // the exact count (rare)
+      return pk;
+    });
+  } else {
+    impl_run(s, [&](int lp, int ch) {
+      clipped += decode_row(at(lp, ch), s.row.data(), nn);
+      return reinterpret_cast<const float*>(s.row.data());
+    });
+  }
+  auto r = detect_frame();
+  if (!r) return tl::unexpected(r.error());
+  return clipped;
+}
+
+result<void> frame_processor::detect_frame() {
+  impl& s = *p_;
   // 6. CFAR, and physical coordinates (with a quick FFT angle) for every grouped detection.
   auto found = s.cfar->detect(s.rd.values);
   if (!found) return tl::unexpected(found.error());
@@ -668,25 +1087,41 @@ frame_measurement frame_processor::measure(const target_cell& cell, const measur
   // bin, z_v = IDFT_N of its row of the RD cube (so its DTFT at an integer bin is exactly the RD
   // cell), then Σ_v of its autocorrelation (zero-padded to 2N: no circular wrap of the lags).
   const float inv_n = 1.0f / static_cast<float>(s.n);
-  for (int ch = 0; ch < s.v; ++ch) {
-    for (int i = 0; i < s.n; ++i) {
-      s.z_in[static_cast<std::size_t>(ch) * s.n + i] = s.doppler[s.dop_index(ch, i, d)] * inv_n;
+  if (d == s.zd) {
+    const std::size_t vn = static_cast<std::size_t>(s.v) * s.n;
+    for (std::size_t i = 0; i < vn; ++i) s.z_in[i] = s.zd_col[i] * inv_n;
+  } else {
+    for (int ch = 0; ch < s.v; ++ch) {
+      for (int i = 0; i < s.n; ++i) {
+        s.z_in[static_cast<std::size_t>(ch) * s.n + i] = s.doppler[s.dop_index(ch, i, d)] * inv_n;
+      }
     }
   }
+  // Σ_v |DFT_2N(z_v zero-padded)|²: its even bins are Σ_v |X_v|², the RD map's column d itself;
+  // its odd bins are Σ_v |DFT_N(z_v·e^{−jπn/N})|² (a half-bin shift), so one N-point transform per
+  // channel gives them instead of a 2N-point one.
   fftwf_execute(s.z_plan);
   for (int ch = 0; ch < s.v; ++ch) {
-    std::copy_n(s.z_time.data() + static_cast<std::size_t>(ch) * s.n, s.n, s.z_pad.data() + static_cast<std::size_t>(ch) * 2 * s.n);
+    const cfloat* zt = s.z_time.data() + static_cast<std::size_t>(ch) * s.n;
+    cfloat* zp = s.z_pad.data() + static_cast<std::size_t>(ch) * s.n;
+    for (int i = 0; i < s.n; ++i) zp[i] = cmul(zt[i], s.half_bin[static_cast<std::size_t>(i)]);
   }
   fftwf_execute(s.z_pad_plan);
   const int n2 = 2 * s.n;
-  for (int f = 0; f < n2; ++f) {
-    float acc = 0;
-    for (int ch = 0; ch < s.v; ++ch) acc += norm2(s.z_pad_f[static_cast<std::size_t>(ch) * n2 + f]);
-    s.ac_in[static_cast<std::size_t>(f)] = cfloat(acc, 0.0f);
+  {
+    float* acc = s.ac_sum.data();
+    for (int ch = 0; ch < s.v; ++ch) {
+      accumulate_power(s.z_pad_f.data() + static_cast<std::size_t>(ch) * s.n, acc, static_cast<std::size_t>(s.n), ch == 0);
+    }
+    for (int f = 0; f < s.n; ++f) {
+      s.ac_in[2 * static_cast<std::size_t>(f)] = cfloat(s.rd(f, d), 0.0f);
+      s.ac_in[2 * static_cast<std::size_t>(f) + 1] = cfloat(acc[f], 0.0f);
+    }
   }
   fftwf_execute(s.ac_plan);
   for (int lag = 0; lag < s.n; ++lag) {
-    s.rho[static_cast<std::size_t>(lag)] = std::complex<double>(s.ac_out[static_cast<std::size_t>(lag)]) / static_cast<double>(n2);
+    s.rho_re[static_cast<std::size_t>(lag)] = static_cast<double>(s.ac_out[static_cast<std::size_t>(lag)].real()) / n2;
+    s.rho_im[static_cast<std::size_t>(lag)] = static_cast<double>(s.ac_out[static_cast<std::size_t>(lag)].imag()) / n2;
   }
   // Sub-bin range: the power is unimodal within ±1 bin of the integer peak (Hann main lobe ±2).
   double p_best = 0;
@@ -704,7 +1139,17 @@ frame_measurement frame_processor::measure(const target_cell& cell, const measur
   const auto exclude = [&](int r, int c) {
     for (int rr = std::max(0, r - gr); rr <= std::min(s.n - 1, r + gr); ++rr) {
       s.row_excl[static_cast<std::size_t>(rr)] = 1;
-      for (int dc = -gc; dc <= gc; ++dc) s.mask[static_cast<std::size_t>(rr) * s.l + wrap(c + dc)] = 0.0f;
+      std::uint8_t* row = s.mask.data() + static_cast<std::size_t>(rr) * s.l;
+      for (int dc = -gc; dc <= gc; ++dc) {
+        int cc = c + dc;
+        if (gc < s.l) {  // one wrap at most
+          cc += cc < 0 ? s.l : 0;
+          cc -= cc >= s.l ? s.l : 0;
+        } else {
+          cc = wrap(cc);
+        }
+        row[cc] = 0;
+      }
     }
   };
   for (const auto& c : s.cfar->raw_detections()) exclude(c.row, c.col);
@@ -714,8 +1159,31 @@ frame_measurement frame_processor::measure(const target_cell& cell, const measur
   // of a "static" object, phase noise), which otherwise raise the floor in proportion to the
   // target and compress high SNRs.
   int count = 0;
-  for (std::size_t i = 0; i < s.mask.size(); ++i) {
-    if (s.mask[i] != 0.0f) s.scratch[static_cast<std::size_t>(count++)] = s.rd.values[i];
+  {
+    // Rows no exclusion touched have the base pattern (noise rows: the columns of base_runs), so
+    // they are copied as runs; the others cell by cell, branch-free (their mask pattern defeats
+    // branch prediction).
+    const float* rd = s.rd.values.data();
+    float* out = s.scratch.data();
+    const std::uint8_t* mk = s.mask.data();
+    std::size_t c = 0;
+    const std::size_t ll = static_cast<std::size_t>(s.l);
+    for (int r = s.noise_row0; r <= s.noise_row1; ++r) {
+      const std::size_t base = static_cast<std::size_t>(r) * ll;
+      if (!s.row_excl[static_cast<std::size_t>(r)]) {
+        for (std::size_t j = 0; j + 1 < s.base_runs.size(); j += 2) {
+          const std::size_t len = static_cast<std::size_t>(s.base_runs[j + 1] - s.base_runs[j]);
+          std::copy_n(rd + base + static_cast<std::size_t>(s.base_runs[j]), len, out + c);
+          c += len;
+        }
+      } else {
+        for (std::size_t i = base; i < base + ll; ++i) {
+          out[c] = rd[i];
+          c += mk[i];
+        }
+      }
+    }
+    count = static_cast<int>(c);
   }
   if (count >= 64) {
     auto mid = s.scratch.begin() + count / 2;
@@ -748,18 +1216,26 @@ frame_measurement frame_processor::measure(const target_cell& cell, const measur
   if (na >= 2) {
     s.fill_kernel(kf);
     s.fill_slot_comp(m_bins);
-    const Eigen::Map<const Eigen::VectorXcf> kv(s.kernel.data(), s.n);
-    const auto dot = [&](const cfloat* x) {  // Σ x·kernel (no conjugation), vectorised by Eigen
-      return cfloat((Eigen::Map<const Eigen::VectorXcf>(x, s.n).array() * kv.array()).sum());
+    const auto dot = [&](const cfloat* x) {  // Σ x·kernel (no conjugation)
+      return dot_kernel(x, s.kernel_re2.data(), s.kernel_im2.data(), static_cast<std::size_t>(s.n));
     };
     for (std::size_t i = 0; i < na; ++i) {
       s.bg_k[i] = s.has_bg ? dot(s.bg_time.data() + static_cast<std::size_t>(s.az[i]) * s.n) : cfloat{};
     }
-    for (int lp = 0; lp < s.l; ++lp) {
-      for (std::size_t i = 0; i < na; ++i) {
-        const int ch = s.az[i];
-        const cfloat y = dot(s.windowed.data() + (static_cast<std::size_t>(ch) * s.l + lp) * s.n) - s.bg_k[i];
-        s.snap[static_cast<std::size_t>(lp) * na + i] = cmul(y, s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])]);
+    for (std::size_t i = 0; i < na; ++i) {
+      const int ch = s.az[i];
+      const cfloat comp = s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])];
+      const cfloat* rows = s.windowed.data() + static_cast<std::size_t>(ch) * s.l * s.n;
+      int lp = 0;
+      cfloat y4[4];
+      for (; lp + 4 <= s.l; lp += 4) {
+        dot_kernel4(rows + static_cast<std::size_t>(lp) * s.n, static_cast<std::size_t>(s.n), s.kernel_re2.data(),
+                    s.kernel_im2.data(), static_cast<std::size_t>(s.n), y4);
+        for (int r = 0; r < 4; ++r) s.snap[static_cast<std::size_t>(lp + r) * na + i] = cmul(y4[r] - s.bg_k[i], comp);
+      }
+      for (; lp < s.l; ++lp) {
+        const cfloat y = dot(rows + static_cast<std::size_t>(lp) * s.n) - s.bg_k[i];
+        s.snap[static_cast<std::size_t>(lp) * na + i] = cmul(y, comp);
       }
     }
     const Eigen::Map<const snapshot_matrix> y(s.snap.data(), static_cast<Eigen::Index>(na), s.l);
@@ -768,8 +1244,11 @@ frame_measurement frame_processor::measure(const target_cell& cell, const measur
       auto capon = spatial_spectrum::create(s.az_array, r, doa_method::capon, s.opt.capon_loading);
       auto bart = spatial_spectrum::create(s.az_array, r, doa_method::bartlett, 0.0);
       if (capon && bart) {
-        const auto ec = estimate_doa(*capon, mo.doa);
-        const auto eb = estimate_doa(*bart, mo.doa);
+        const auto& go = s.grid ? s.grid->options() : mo.doa;
+        const bool use_grid = s.grid && go.min_angle_deg == mo.doa.min_angle_deg && go.max_angle_deg == mo.doa.max_angle_deg &&
+                              go.grid_step_deg == mo.doa.grid_step_deg && go.tolerance_deg == mo.doa.tolerance_deg;
+        const auto ec = use_grid ? estimate_doa(*capon, *s.grid) : estimate_doa(*capon, mo.doa);
+        const auto eb = use_grid ? estimate_doa(*bart, *s.grid) : estimate_doa(*bart, mo.doa);
         out.angle_capon_deg = ec.angle_deg;
         out.angle_bartlett_deg = eb.angle_deg;
         const bool use_capon = mo.angle_method == doa_method::capon;
@@ -795,22 +1274,33 @@ void frame_processor::compute_ra_map(std::optional<int> doppler_bin) {
   s.fill_slot_comp(d - s.zd);
   if (!s.opt.capon_ra_map) {
     const float inv = 1.0f / static_cast<float>(na * na);
-    for (int k = 0; k < s.n; ++k) {
-      cfloat* row = s.ra_in.data() + static_cast<std::size_t>(k) * s.m;
-      for (std::size_t i = 0; i < na; ++i) {
-        const int ch = s.az[i];
-        row[s.az_index[i]] = cmul(s.doppler[s.dop_index(ch, k, d)], s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])]);
-      }
+    for (std::size_t i = 0; i < na; ++i) {  // one strided stream per channel
+      const int ch = s.az[i];
+      const cfloat comp = s.slot_comp[static_cast<std::size_t>(s.slot[static_cast<std::size_t>(ch)])];
+      // The zero-Doppler column is at hand contiguously; other bins are a strided read.
+      const bool zero = d == s.zd;
+      const cfloat* src = zero ? s.zd_col.data() + static_cast<std::size_t>(ch) * s.n : s.doppler.data() + s.dop_index(ch, 0, d);
+      const std::size_t step = zero ? 1 : static_cast<std::size_t>(s.l);
+      cfloat* dst = s.ra_in.data() + s.az_index[i];
+      for (int k = 0; k < s.n; ++k) dst[static_cast<std::size_t>(k) * s.m] = cmul(src[static_cast<std::size_t>(k) * step], comp);
     }
     fftwf_execute(s.ra_plan);
     for (int k = 0; k < s.n; ++k) {
       const cfloat* row = s.ra_out.data() + static_cast<std::size_t>(k) * s.m;
       float* out = s.ra.values.data() + static_cast<std::size_t>(k) * cols;
-      for (int c = 0; c < cols; ++c) out[c] = norm2(row[s.ra_bins[static_cast<std::size_t>(c)]]) * inv;
+      for (std::size_t j = 0; j + 1 < s.run_col.size(); ++j) {
+        scaled_power(row + s.run_bin[j], out + s.run_col[j], static_cast<std::size_t>(s.run_col[j + 1] - s.run_col[j]), inv);
+      }
     }
     return;
   }
-  // Capon per range bin from the per-loop range spectra (background-subtracted, TDM-compensated).
+  // Capon per range bin from the per-loop range spectra (background-subtracted, TDM-compensated),
+  // computed here from the windowed chirps: process() itself does not need them.
+  if (!s.range_valid) {
+    const std::size_t blk = static_cast<std::size_t>(s.n) * s.l;
+    for (int ch : s.az) fftwf_execute_dft(s.range_oop_plan, fc(s.windowed.data() + ch * blk), fc(s.range.data() + ch * blk));
+    s.range_valid = true;
+  }
   for (int k = 0; k < s.n; ++k) {
     for (int lp = 0; lp < s.l; ++lp) {
       for (std::size_t i = 0; i < na; ++i) {

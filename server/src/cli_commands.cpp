@@ -8,6 +8,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "llmaterial/server/identify.hpp"
 #include "llmaterial/server/json_shapes.hpp"
 #include "llmaterial/server/pipeline.hpp"
 #include "llmaterial/server/scene_json.hpp"
@@ -135,10 +136,15 @@ int run_demo(const demo_cli& o) {
             << " m (SNR " << fmt(cal->snr_db, 3) << " dB)\n\n";
 
   if (!o.json) {
-    std::printf("%-15s %-19s %7s %7s %6s %10s %10s %6s %6s %7s %7s  %s\n", "object", "material (truth)", "range_m", "angle", "snr_dB",
-                "rcs_m2", "rcs truth", "Gamma", "truth", "eps_r", "truth", "flags");
+    std::printf("%-15s %-19s %7s %7s %6s %9s %9s %6s %6s %6s %6s  %-26s %s\n", "object", "material (truth)", "range_m", "angle",
+                "snr_dB", "rcs_m2", "truth", "Gamma", "truth", "eps_r", "truth", "identified (builtin + RAG)", "flags");
   }
-  int failures = 0;
+  // A knowledge base beside the dataset: the shipped documents, embedded with the built-in embedder.
+  kb_options ko;
+  ko.db = dir / "kb.sqlite";
+  auto kb = open_knowledge_base(ko);
+  if (!kb) std::cerr << "demo: knowledge base unavailable (" << kb.error().message << "); measuring only\n";
+  int failures = 0, correct = 0;
   for (const auto& c : ds->captures) {
     analyze_request req;
     req.capture = dir / c.capture;
@@ -168,18 +174,36 @@ int run_demo(const demo_cli& o) {
     for (auto& [k, v] : a->json["flags"].items()) {
       if (v.is_boolean() && v.get<bool>() && k != "calibrated" && k != "background_subtracted") flags += (flags.empty() ? "" : ",") + k;
     }
-    std::printf("%-15s %-19s %7s %7s %6s %10s %10s %6s %6s %7s %7s  %s\n", c.name.c_str(),
+    std::string verdict = "-";
+    if (kb) {
+      identify_request ireq;
+      ireq.rag = true;
+      auto id = identify_analysis(&*kb, a->json, ireq);
+      if (id) {
+        const bool ok = id->id.category == t.value("category", std::string());
+        if (ok) ++correct;
+        verdict = std::string(ok ? "ok " : "NO ") + id->id.material + " (" + id->id.category + ")";
+      } else {
+        verdict = "error: " + id.error().message;
+      }
+    }
+    std::printf("%-15s %-19s %7s %7s %6s %9s %9s %6s %6s %6s %6s  %-26s %s\n", c.name.c_str(),
                 t.value("material", std::string("?")).c_str(), fmt_opt(p["range_m"], 4).c_str(), fmt_opt(p["angle_deg"], 3).c_str(),
                 fmt_opt(p["snr_db"], 3).c_str(), fmt_opt(p["rcs_m2"], 3).c_str(), fmt_opt(t.value("rcs_m2", json()), 3).c_str(),
                 fmt_opt(p["fresnel_coefficient"], 3).c_str(), fmt_opt(t.value("fresnel_coefficient", json()), 3).c_str(),
                 fmt_opt(p["relative_permittivity"], 3).c_str(), fmt_opt(t.value("relative_permittivity", json()), 3).c_str(),
-                flags.c_str());
+                verdict.c_str(), flags.c_str());
+  }
+  if (!o.json && kb) {
+    std::printf("\nidentified %d of %zu objects by category with the built-in reasoner and the shipped knowledge base\n", correct,
+                ds->captures.size());
   }
   if (!o.json) {
-    std::printf("\nCaptures, radar.cfg, calibration.json and truth are in %s; try\n  llmaterial analyze %s --cfg %s --calibration %s --background %s --geometry %s\n",
+    std::printf("\nCaptures, radar.cfg, calibration.json, kb.sqlite and truth are in %s; try\n  llmaterial identify %s --cfg %s --calibration %s --background %s --geometry %s --kb %s\n  llmaterial eval %s --kb %s\n",
                 dir.string().c_str(), (dir / ds->captures.front().capture).string().c_str(), cal_req.cfg.string().c_str(),
                 cal_path.string().c_str(), cal_req.background->string().c_str(),
-                (dir / ds->captures.front().geometry).string().c_str());
+                (dir / ds->captures.front().geometry).string().c_str(), (dir / "kb.sqlite").string().c_str(),
+                dir.string().c_str(), (dir / "kb.sqlite").string().c_str());
   }
   return failures == 0 ? 0 : 1;
 }

@@ -34,6 +34,10 @@ tl::expected<std::vector<std::byte>, std::string> read_binary(const fs::path& pa
 
 }  // namespace
 
+tl::expected<std::vector<std::byte>, std::string> read_file_bytes(const fs::path& path, std::size_t max_bytes) {
+  return read_binary(path, max_bytes);
+}
+
 tl::expected<std::string, std::string> read_text_file(const fs::path& path, std::size_t max_bytes) {
   auto data = read_binary(path, max_bytes);
   if (!data) return tl::unexpected(data.error());

@@ -62,6 +62,9 @@ const char* to_string(doa_method m) noexcept;
 /// forward-backward averaging) while still resolving sources 0.7 beamwidths apart at 20 dB SNR.
 inline constexpr double capon_default_loading = 0.01;
 
+class doa_grid;
+struct doa_estimate;
+
 /// A spatial spectrum for one covariance. Bartlett: P(θ) = aᴴRa/n²; Capon/MVDR:
 /// P(θ) = 1/(aᴴ(R+δI)⁻¹a). Both give σ²/n for white noise of variance σ² and the source power at a
 /// strong source's angle. Holds a pointer to `array`: it must outlive the spectrum. Not
@@ -83,6 +86,8 @@ class spatial_spectrum {
   double loading_applied() const { return loading_; }
 
  private:
+  friend doa_estimate estimate_doa(const spatial_spectrum&, const doa_grid&);
+  double power_from_form(double q) const;  // the spectrum value for aᴴ·m_·a = q
   void prepare_uniform();
   double quadratic_form(double sin_theta) const;  // aᴴ·m_·a
 
@@ -117,6 +122,32 @@ struct doa_estimate {
 /// Grid peak then golden-section refinement on [peak − step, peak + step] (the spectrum is
 /// unimodal there for any step below half a beamwidth). No allocation.
 doa_estimate estimate_doa(const spatial_spectrum& spectrum, const doa_options& options = {});
+
+/// The coarse grid of estimate_doa for one array, precomputed: the grid angles' sines and, for a
+/// uniform array, every grid angle's phasors e^{jmψ}, m = 1..n−1 (ψ = 2π·dx·sinθ/λ), which depend
+/// only on the array and the options. Made once (allocates); then each spectrum evaluates the
+/// whole grid with n−1 complex products per angle and no trigonometry.
+class doa_grid {
+ public:
+  /// Errors: invalid_argument for an empty array.
+  static result<doa_grid> create(const linear_array& array, const doa_options& options = {});
+  const doa_options& options() const { return opt_; }
+  int points() const { return points_; }
+
+ private:
+  friend doa_estimate estimate_doa(const spatial_spectrum&, const doa_grid&);
+  doa_options opt_;
+  int points_ = 0;
+  int n_ = 0;                  // array elements
+  double psi_per_sin_ = 0;     // 0: not a uniform array (the grid holds sines only)
+  std::vector<double> sine_;   // per grid angle
+  std::vector<double> er_, ei_;  // (n−1) × points, m-major: e^{jmψ_i} at [(m−1)·points + i]
+};
+
+/// estimate_doa(spectrum, grid.options()) with the grid precomputed: the same result, to the
+/// last bit, when the spectrum's array is the grid's (otherwise it falls back to that call).
+/// No allocation.
+doa_estimate estimate_doa(const spatial_spectrum& spectrum, const doa_grid& grid);
 
 /// Local maxima of a sampled spectrum no more than `floor_db` below its global maximum, strongest
 /// first; writes up to out.size() indices and returns how many peaks there are in total.

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "llmaterial/dsp/beamforming.hpp"
+#include "llmaterial/dsp/capture.hpp"
 #include "llmaterial/dsp/cfar.hpp"
 #include "llmaterial/dsp/error.hpp"
 #include "llmaterial/dsp/radar_config.hpp"
@@ -19,6 +20,15 @@
 #include "llmaterial/dsp/window.hpp"
 
 namespace llmaterial::dsp {
+
+namespace detail {
+/// Decoder of one per-RX block of a non-interleaved capture layout (one chirp of one RX:
+/// `samples` complex samples from 4·samples bytes); returns its components at the int16 rails.
+/// Defined with the other decoders in capture_codec.cpp; frame_processor::process_capture uses it.
+using block_row_decoder = std::size_t (*)(const std::byte* in, cfloat* out, std::size_t samples) noexcept;
+/// nullptr for the channel-interleaved layouts, whose RX blocks are not contiguous.
+block_row_decoder block_row_decoder_for(const capture_layout& layout) noexcept;
+}  // namespace detail
 
 /// The one mutex guarding FFTW planning (plan creation and destruction are not thread-safe in
 /// FFTW). Any code in the process that makes or destroys fftwf plans must hold it.
@@ -180,6 +190,14 @@ class frame_processor {
   /// here (compute_ra_map). Errors: invalid_argument on a size mismatch.
   result<void> process(std::span<const cfloat> frame);
 
+  /// process() of the frame decode_frame(frame_bytes, cfg, layout, ·) would give (capture.hpp:
+  /// one header-less frame of int16 bytes), with the decode fused into the windowing pass: no
+  /// intermediate complex cube. Returns the number of components at the int16 rails, as
+  /// decode_frame. Errors: as decode_frame (invalid_capture on a size mismatch or a layout the
+  /// config cannot be decoded in). Channel-interleaved layouts decode into a staging frame first
+  /// (allocated by their first call).
+  result<std::size_t> process_capture(std::span<const std::byte> frame_bytes, const capture_layout& layout);
+
   /// Strongest detection of the last processed frame inside `window` (or near `hint`).
   /// Errors: no_target, saying what was searched and the strongest cell seen there.
   result<target_cell> select_target(const target_window& window, const target_hint* hint = nullptr) const;
@@ -216,6 +234,11 @@ class frame_processor {
  private:
   struct impl;
   explicit frame_processor(std::unique_ptr<impl> p);
+  template <class Chirp>
+  static void impl_run(impl& s, Chirp&& chirp);  // the per-channel FFT chain of process*()
+  template <class Window>
+  static void impl_run_fused(impl& s, Window&& window);
+  result<void> detect_frame();                   // CFAR and detection angles of the RD map
   std::unique_ptr<impl> p_;
 };
 

@@ -2,6 +2,9 @@
 /// The `simulate` and `demo` subcommands of the CLI (their option structs and runners), kept out
 /// of main.cpp so main stays a thin dispatcher.
 #include <string>
+#include <vector>
+
+#include "llmaterial/server/identify.hpp"
 
 namespace CLI {
 class App;
@@ -30,6 +33,54 @@ struct demo_cli {
   std::string preset = "paper";  ///< built-in scene to simulate
   bool json = false;
 };
+
+/// Options that choose the reasoner (identify, eval).
+struct llm_cli {
+  std::string llm = "builtin";  ///< builtin | ollama | openai
+  std::string ollama_url = "http://127.0.0.1:11434";
+  std::string openai_url = "http://127.0.0.1:8080";
+  std::string model;            ///< default: deepseek-r1:14b (Ollama, as in the paper) / server default (OpenAI)
+  std::string api_key;          ///< default: $OPENAI_API_KEY
+  double first_token_timeout_s = 120;
+  double total_timeout_s = 600;
+};
+
+/// Options that locate the knowledge base.
+struct kb_cli {
+  std::string db;               ///< default: default_kb_path()
+  std::string embedder = "builtin";
+  std::string embed_model;      ///< for ollama/openai embedders
+  int top_k = 6;
+  bool no_builtin_docs = false;
+};
+
+struct kb_command_cli {
+  kb_cli kb;
+  llm_cli endpoints;            ///< URLs for remote embedders
+  std::vector<std::string> files;
+  std::string remove;           ///< id or name
+  std::string query;
+  bool json = false;
+};
+
+struct eval_cli {
+  std::string dataset;
+  bool no_rag = false;
+  bool json = false;
+  llm_cli llm;
+  kb_cli kb;
+};
+
+void add_llm_options(CLI::App* cmd, llm_cli& o);
+/// The endpoint settings `o` selects (empty endpoints for builtin).
+llm_settings to_llm_settings(const llm_cli& o);
+kb_options to_kb_options(const kb_cli& kb, const llm_cli& endpoints);
+void add_kb_options(CLI::App* cmd, kb_cli& o);
+/// `kb add|list|remove|search|reindex` under `parent`; returns the five subcommands in that order.
+std::vector<CLI::App*> add_kb_commands(CLI::App* parent, kb_command_cli& o);
+int run_kb(const std::vector<CLI::App*>& commands, const kb_command_cli& o);
+void add_eval_options(CLI::App* cmd, eval_cli& o);
+int run_eval(const eval_cli& o);
 
 void add_simulate_options(CLI::App* cmd, simulate_cli& o);
 void add_demo_options(CLI::App* cmd, demo_cli& o);

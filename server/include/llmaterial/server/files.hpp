@@ -20,6 +20,10 @@ struct capture_bytes {
 tl::expected<std::string, std::string> read_text_file(const std::filesystem::path& path,
                                                       std::size_t max_bytes = 1 << 20);
 
+/// Reads a whole binary file of at most `max_bytes`. Errors name the file and the reason.
+tl::expected<std::vector<std::byte>, std::string> read_file_bytes(const std::filesystem::path& path,
+                                                                  std::size_t max_bytes = std::size_t{256} << 20);
+
 /// Reads a capture; `X_Raw_0.bin` pulls in `X_Raw_1.bin`, … while they exist.
 /// Errors: missing/unreadable file, a directory, an empty file (says which).
 tl::expected<capture_bytes, std::string> read_capture_files(const std::filesystem::path& path);

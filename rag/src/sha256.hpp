@@ -1,0 +1,30 @@
+#pragma once
+// Private to llmaterial_rag: SHA-256 (FIPS 180-4) for content hashes, so the library needs no OpenSSL.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+
+namespace llmaterial::rag::detail {
+
+/// Incremental SHA-256. Not thread-safe per object; objects are independent.
+class sha256 {
+ public:
+  sha256() noexcept;
+  void update(std::span<const std::byte> data) noexcept;
+  /// Finishes the hash; the object must not be updated afterwards.
+  std::array<std::uint8_t, 32> finish() noexcept;
+
+ private:
+  void block(const std::uint8_t* p) noexcept;
+  std::array<std::uint32_t, 8> h_;
+  std::array<std::uint8_t, 64> buf_{};
+  std::size_t buffered_ = 0;
+  std::uint64_t total_bytes_ = 0;
+};
+
+/// Lower-case hex SHA-256 of `data` (64 characters).
+std::string sha256_hex(std::span<const std::byte> data);
+
+}  // namespace llmaterial::rag::detail
