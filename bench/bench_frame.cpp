@@ -1,6 +1,7 @@
 // Per-frame chain on the paper profile (256 samples × 96 chirps × 4 RX): decode one frame of
 // bytes → range FFT → background subtraction → Doppler FFT → RD map → CFAR → target selection,
-// sub-bin range, Capon + Bartlett DoA, SNR → RA map. bench/numpy_chain.py does the same steps
+// sub-bin range, Capon + Bartlett DoA, SNR → RA map (the decode is fused into the windowing pass:
+// frame_processor::process_capture). bench/numpy_chain.py does the same steps
 // on the same synthetic scene (parameters below are mirrored there); bench/run_bench.sh runs
 // both pinned to one core. `llmaterial_bench --print_result` prints the measured target (both
 // programs print it, so their outputs can be compared).

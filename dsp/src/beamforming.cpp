@@ -8,8 +8,8 @@
 
 // Hot loops are compiled twice, an AVX2 body and the baseline (SSE2) default, chosen once at
 // load time by the CPU (GCC target_clones). LLMATERIAL_SIMD_BASELINE_ONLY builds the default
-// only (to check that both give the same results).
-#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)
+// only (to check that both give the same results); so do non-x86 targets.
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY) || !(defined(__x86_64__) || defined(__i386__))
 #define LLM_SIMD_CLONES
 #else
 #define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))

@@ -1,7 +1,10 @@
 #include "llmaterial/dsp/frame_processor.hpp"
 
 #include <fftw3.h>
+#if defined(__x86_64__) || defined(__i386__)
+#define LLM_X86 1
 #include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -69,7 +72,7 @@ inline float norm2(cfloat a) { return a.real() * a.real() + a.imag() * a.imag();
 // so results do not depend on the CPU.
 // (-Wpsabi: the 32-byte vector helpers are inlined, never called across an ABI boundary.)
 #pragma GCC diagnostic ignored "-Wpsabi"
-#if defined(LLMATERIAL_SIMD_BASELINE_ONLY)  // the default bodies only (to check both agree)
+#if defined(LLMATERIAL_SIMD_BASELINE_ONLY) || !defined(LLM_X86)  // the default bodies only
 #define LLM_SIMD_CLONES
 #else
 #define LLM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
@@ -135,6 +138,7 @@ float window_chirp(const float* x, const float* w2, const float* b, float* y, fl
   return peak;
 }
 
+#if defined(LLM_X86)
 // window_chirp fused with the int16 decode of one per-RX block (AVX2, hand-written: GCC's
 // generic vectors do not find the pshufb/pmovsxwd/cvtdq2ps sequence). `shuffle` puts one
 // 16-byte group of 8 stream words (4 samples) into I Q I Q order (the layout's lane grouping and
@@ -208,6 +212,7 @@ bool cpu_has_avx2() {
   return has;
 #endif
 }
+#endif  // LLM_X86
 
 // rd[i] = (first ? 0 : rd[i]) + |c[i]|² over `n` complex values.
 LLM_SIMD_CLONES
@@ -937,6 +942,7 @@ result<std::size_t> frame_processor::process_capture(std::span<const std::byte> 
   std::size_t clipped = 0;
   const std::size_t nn = static_cast<std::size_t>(s.n);
   const auto at = [&](int lp, int ch) { return bytes.data() + (static_cast<std::size_t>(lp) * s.v + ch) * 4 * nn; };
+#if defined(LLM_X86)
   __m128i shuffle;
   if (cpu_has_avx2() && nn % 4 == 0 && block_shuffle(layout, shuffle)) {
     impl_run_fused(s, [&](int lp, int ch, const float* b, float* y, float* z, cfloat c) {
@@ -945,12 +951,15 @@ result<std::size_t> frame_processor::process_capture(std::span<const std::byte> 
       if (rails) clipped += decode_row(at(lp, ch), s.row.data(), nn);  // the exact count (rare)
       return pk;
     });
-  } else {
-    impl_run(s, [&](int lp, int ch) {
-      clipped += decode_row(at(lp, ch), s.row.data(), nn);
-      return reinterpret_cast<const float*>(s.row.data());
-    });
+    auto r = detect_frame();
+    if (!r) return tl::unexpected(r.error());
+    return clipped;
   }
+#endif
+  impl_run(s, [&](int lp, int ch) {
+    clipped += decode_row(at(lp, ch), s.row.data(), nn);
+    return reinterpret_cast<const float*>(s.row.data());
+  });
   auto r = detect_frame();
   if (!r) return tl::unexpected(r.error());
   return clipped;

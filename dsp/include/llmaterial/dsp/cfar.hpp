@@ -93,7 +93,7 @@ class cfar_detector {
   int gc_ = 0, tc_ = 0;             // column guard/training after clamping to the map width
   std::vector<double> alpha_by_m_;  // threshold factor per training-cell count (NaN: unused)
   std::vector<int> rank_by_m_;      // OS rank per training-cell count
-  std::vector<double> sat_;         // summed-area table (cyclic: row-prefix sums of window sums)
+  std::vector<double> sat_;         // summed-area table (cyclic: prefix sums over rows of window sums)
   std::vector<double> row_thr_;     // thresholds of one row (cyclic CA)
   std::vector<double> padded_;      // the map padded cyclically in columns, and its guard-width sums
   std::vector<int> pad_src_;        // map column of each padded column

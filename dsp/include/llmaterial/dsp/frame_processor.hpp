@@ -166,8 +166,8 @@ struct frame_measurement {
 };
 
 /// Processes frames of one radar config. Movable, not copyable, not thread-safe: one per worker
-/// thread. All sizes are fixed in create(); process(), measure(), select_target() and
-/// compute_ra_map() do not allocate.
+/// thread. All sizes are fixed in create(); process(), process_capture(), measure(),
+/// select_target() and compute_ra_map() do not allocate.
 class frame_processor {
  public:
   /// Plans FFTs (under fftw_planner_mutex()) and sizes every buffer. `background` is copied.
