@@ -61,6 +61,16 @@ result<geometry_hint> validate(const geometry_hint& g) {
       break;
   }
   if (!r) return tl::unexpected(r.error());
+  if (g.wall_thickness_m) {
+    const double t = *g.wall_thickness_m;
+    if (!std::isfinite(t) || t <= 0 || t >= 0.05) {
+      std::ostringstream os;
+      os << "geometry: wall_thickness_m must be a finite number in (0, 0.05) metres (got " << t << ")";
+      return fail(error_kind::invalid_argument, os.str());
+    }
+    if (g.hollow == false)
+      return fail(error_kind::invalid_argument, "geometry: wall_thickness_m describes a hollow object, but the hint says it is solid");
+  }
   return g;
 }
 

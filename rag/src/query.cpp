@@ -8,11 +8,13 @@
 // also use —, (2) the Fresnel coefficient, (3) the shape and size, flagged as a possible container
 // for cup- or bottle-sized cylinders, and (4) only the quality flags that signal a problem. Which
 // words appear depends on the measurement, never on a list of materials.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
 
 #include "llmaterial/rag/reasoner.hpp"
+#include "reflection_model.hpp"
 
 namespace llmaterial::rag {
 
@@ -110,6 +112,31 @@ std::string build_query(const measurement& m) {
   if (m.velocity_mps && std::abs(m.velocity_mps->value) > 0.05)
     add("moving target, radial velocity " + fmt(m.velocity_mps->value, 2) + " m/s");
   return q;
+}
+
+std::optional<reflection_target> reflection_target_of(const measurement& m) {
+  constexpr double model_floor = 0.03, pi = 3.14159265358979323846;
+  if (m.conductor_like) return reflection_target{1.0, model_floor, model_floor};
+  if (!m.fresnel_coefficient) return std::nullopt;
+  const measured_value& g = *m.fresnel_coefficient;
+  if (!std::isfinite(g.value) || g.value <= 0) return std::nullopt;
+  const double v = std::min(g.value, 1.0);
+  double lo = std::max(0.0, v - std::max(g.lo ? v - *g.lo : 0.0, model_floor * v));
+  double hi = std::min(1.0, v + (g.hi ? std::max(*g.hi - v, model_floor * v) : 1.0));
+  // Normal-incidence equivalent: Γ at ψ → ε (eq. 15) → Γ at 0 (eq. 16). Monotonic, so the
+  // interval maps end to end.
+  const double psi = std::clamp(m.incidence_deg, 0.0, 89.0) * pi / 180.0;
+  double value = v;
+  if (psi > 0) {
+    auto normal = [&](double x) {
+      if (x >= 1) return 1.0;
+      return detail::gamma_half_space(detail::cdouble(detail::permittivity_from_gamma(x, psi), 0.0), 0.0);
+    };
+    value = normal(v);
+    lo = normal(lo);
+    hi = normal(hi);
+  }
+  return reflection_target{value, std::max(value - lo, 1e-3), std::max(hi - value, 1e-3)};
 }
 
 }  // namespace llmaterial::rag

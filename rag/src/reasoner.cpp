@@ -46,6 +46,7 @@
 #include <string_view>
 
 #include "fact_extraction.hpp"
+#include "fact_index.hpp"
 #include "reflection_model.hpp"
 
 namespace llmaterial::rag {
@@ -190,38 +191,10 @@ double interval_z(const measured_gamma& m, double a, double b) {
 // ------------------------------------------------------------------------------------------
 // Hypotheses
 
-struct gamma_interval {
-  double lo = 0, hi = 0;
-};
-
-// What a bulk fact predicts for Γ at incidence psi.
-std::optional<gamma_interval> predicted_gamma(const material_fact& f, double psi) {
-  const double tol = f.uncertain ? 0.10 : 0.05;
-  if (f.conductor && !f.eps && !f.apparent) return gamma_interval{conductor_gamma_lo, 1.0};
-  auto lossless = [&](double e) { return detail::gamma_half_space(cdouble(std::max(1.0, e), 0.0), psi); };
-  if (f.apparent) {
-    return gamma_interval{lossless(f.apparent->lo * (1 - tol)), lossless(f.apparent->hi * (1 + tol))};
-  }
-  if (f.eps) {
-    double im_lo = 0, im_hi = 0;
-    if (f.eps_imag) {
-      im_lo = f.eps_imag->lo;
-      im_hi = f.eps_imag->hi;
-    } else if (f.tan_delta) {
-      im_lo = f.tan_delta->lo * f.eps->lo;
-      im_hi = f.tan_delta->hi * f.eps->hi;
-    }
-    const double g1 = detail::gamma_half_space(cdouble(std::max(1.0, f.eps->lo * (1 - tol)), -im_lo), psi);
-    const double g2 = detail::gamma_half_space(cdouble(std::max(1.0, f.eps->hi * (1 + tol)), -im_hi), psi);
-    return gamma_interval{std::min(g1, g2), std::max(g1, g2)};
-  }
-  if (f.rho) {
-    const double lo = std::sqrt(std::max(0.0, f.rho->lo * (1 - 2 * tol)));
-    const double hi = std::sqrt(std::min(1.0, f.rho->hi * (1 + 2 * tol)));
-    return gamma_interval{lo, hi};
-  }
-  return std::nullopt;
-}
+// What a bulk fact predicts for Γ at incidence psi: fact_index.hpp predicted_gamma (the same
+// mapping ranks chunks in the store's fact index).
+using detail::gamma_interval;
+using detail::predicted_gamma;
 
 struct candidate_model {
   std::string key;

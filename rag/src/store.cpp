@@ -1,6 +1,6 @@
 // The SQLite knowledge store (store.hpp).
 //
-// Schema (v1; `PRAGMA user_version` holds the version, migrations below run in one transaction each):
+// Schema (v2; `PRAGMA user_version` holds the version, migrations below run in one transaction each):
 //   meta(key PRIMARY KEY, value)            embedding_model, embedding_dim, created_utc
 //   documents(id, name UNIQUE, title, format, content_hash, bytes, pages, chunks, builtin, added_utc)
 //   chunks(id, document_id → documents ON DELETE CASCADE, ordinal, page_start, page_end, heading_path, text)
@@ -9,6 +9,10 @@
 //              is stored once and a deleted chunk leaves no FTS row ('delete' command with old text)
 //   embeddings(chunk_id PRIMARY KEY → chunks ON DELETE CASCADE, model, dim, vector BLOB of dim
 //              little-endian float32)
+//   chunk_facts(chunk_id → chunks ON DELETE CASCADE, material, kind, gamma_lo, gamma_hi)   (v2)
+//              the fact index: the Γ_f interval each material fact of a chunk predicts
+//              (fact_index.hpp). Derived data: meta 'fact_index_version' records the extractor
+//              version, and a store built by another version rebuilds it when opened.
 //
 // Writes: every document is parsed, chunked and embedded *before* its write transaction, which then
 // only inserts (or deletes its old version and inserts): the transaction is short, and an embedder
@@ -38,6 +42,7 @@
 #include <sqlite3.h>
 
 #include "llmaterial/rag/store.hpp"
+#include "fact_index.hpp"
 #include "text_util.hpp"
 
 namespace llmaterial::rag {
@@ -46,7 +51,7 @@ static_assert(std::endian::native == std::endian::little, "embedding BLOBs are s
 
 namespace {
 
-constexpr int k_schema_version = 1;
+constexpr int k_schema_version = 2;
 constexpr std::size_t k_embed_batch = 64;
 
 struct migration {
@@ -95,6 +100,15 @@ CREATE TABLE embeddings(
   model TEXT NOT NULL,
   dim INTEGER NOT NULL,
   vector BLOB NOT NULL CHECK (length(vector) = 4 * dim));
+)sql"},
+    {2, R"sql(
+CREATE TABLE chunk_facts(
+  chunk_id INTEGER NOT NULL REFERENCES chunks(id) ON DELETE CASCADE,
+  material TEXT NOT NULL,
+  kind TEXT NOT NULL,
+  gamma_lo REAL NOT NULL,
+  gamma_hi REAL NOT NULL);
+CREATE INDEX chunk_facts_by_chunk ON chunk_facts(chunk_id);
 )sql"},
 };
 
@@ -149,6 +163,7 @@ class stmt {
   }
   stmt& bind(int i, long long v) { sqlite3_bind_int64(s_, i, v); return *this; }
   stmt& bind(int i, int v) { sqlite3_bind_int(s_, i, v); return *this; }
+  stmt& bind(int i, double v) { sqlite3_bind_double(s_, i, v); return *this; }
   stmt& bind(int i, std::string_view v) { sqlite3_bind_text(s_, i, v.data(), int(v.size()), SQLITE_STATIC); return *this; }
   stmt& bind_blob(int i, const void* p, std::size_t n) { sqlite3_bind_blob(s_, i, p, int(n), SQLITE_STATIC); return *this; }
   int step() noexcept { return sqlite3_step(s_); }
@@ -367,6 +382,8 @@ struct knowledge_store::impl {
   };
 
   result<void> migrate();
+  result<void> refresh_fact_index();
+  result<void> insert_facts(long long chunk_id, const std::vector<detail::reflection_span>& spans);
   result<void> load_cache();
   result<void> check(const embedder& emb, std::string_view action) const;
 };
@@ -402,6 +419,42 @@ result<void> knowledge_store::impl::migrate() {
     if (auto r = txn->commit(); !r) return r;
   }
   return {};
+}
+
+result<void> knowledge_store::impl::insert_facts(long long chunk_id, const std::vector<detail::reflection_span>& spans) {
+  auto ins = prepare("INSERT INTO chunk_facts(chunk_id, material, kind, gamma_lo, gamma_hi) VALUES (?1, ?2, ?3, ?4, ?5)");
+  if (!ins) return tl::unexpected(ins.error());
+  for (const auto& sp : spans) {
+    ins->bind(1, chunk_id).bind(2, std::string_view(sp.material)).bind(3, std::string_view(sp.kind));
+    ins->bind(4, sp.gamma.lo).bind(5, sp.gamma.hi);
+    if (const int rc = ins->step(); rc != SQLITE_DONE) return fail_sql_u("indexing a chunk's facts", rc);
+    ins->reset();
+  }
+  return {};
+}
+
+// The fact index is derived from the chunk texts; when this build reads facts differently from the
+// one that wrote it (or the store predates it, schema v1), it is rebuilt in one transaction.
+result<void> knowledge_store::impl::refresh_fact_index() {
+  const std::string want = std::to_string(detail::k_fact_index_version);
+  auto have = meta_get("fact_index_version");
+  if (!have) return tl::unexpected(have.error());
+  if (*have && **have == want) return {};
+  std::vector<std::pair<long long, std::string>> rows;
+  {
+    auto s = prepare("SELECT id, text FROM chunks ORDER BY id");
+    if (!s) return tl::unexpected(s.error());
+    int rc;
+    while ((rc = s->step()) == SQLITE_ROW) rows.emplace_back(s->i64(0), s->text(1));
+    if (rc != SQLITE_DONE) return fail_sql_u("reading chunks for the fact index", rc);
+  }
+  auto txn = impl::transaction::begin(*this);
+  if (!txn) return tl::unexpected(txn.error());
+  if (auto r = exec("DELETE FROM chunk_facts", "clearing the fact index"); !r) return r;
+  for (const auto& [id, text] : rows)
+    if (auto r = insert_facts(id, detail::reflection_spans(text)); !r) return r;
+  if (auto r = meta_set("fact_index_version", want); !r) return r;
+  return txn->commit();
 }
 
 result<void> knowledge_store::impl::check(const embedder& emb, std::string_view action) const {
@@ -500,6 +553,7 @@ result<knowledge_store> knowledge_store::open(const std::string& path) {
       !r)
     return tl::unexpected(r.error());
   if (auto r = p->migrate(); !r) return tl::unexpected(r.error());
+  if (auto r = p->refresh_fact_index(); !r) return tl::unexpected(r.error());
   if (auto r = p->load_model(); !r) return tl::unexpected(r.error());
   return knowledge_store(std::move(p));
 }
@@ -645,6 +699,9 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
   for (const chunk& c : chunks) texts.push_back(c.text);
   auto vectors = embed_all(emb, texts, "ingesting '" + name + "'");
   if (!vectors) return tl::unexpected(vectors.error());
+  std::vector<std::vector<detail::reflection_span>> spans;
+  spans.reserve(texts.size());
+  for (const std::string& t : texts) spans.push_back(detail::reflection_spans(t));
 
   // Everything is ready: one short write transaction.
   auto txn = impl::transaction::begin(m);
@@ -694,6 +751,7 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
     ins_emb->bind(1, chunk_id).bind(2, std::string_view(model)).bind(3, dim).bind_blob(4, v.data(), v.size() * sizeof(float));
     if (const int rc = ins_emb->step(); rc != SQLITE_DONE) return m.fail_sql_u("inserting an embedding", rc);
     ins_emb->reset();
+    if (auto r = m.insert_facts(chunk_id, spans[i]); !r) return tl::unexpected(r.error());
   }
   if (!m.model) {
     if (auto r = m.meta_set("embedding_model", model); !r) return tl::unexpected(r.error());
@@ -923,6 +981,70 @@ result<std::vector<hit>> knowledge_store::search_vector(std::span<const float> q
     h.cosine = cosine;
     h.vector_rank = int(out.size()) + 1;
     h.score = cosine;
+    out.push_back(std::move(h));
+  }
+  return out;
+}
+
+result<std::vector<hit>> knowledge_store::search_facts(const reflection_target& target, int k) const {
+  if (k <= 0) return fail(error_kind::invalid_argument, "search_facts: k must be at least 1 (got " + std::to_string(k) + ")");
+  if (!std::isfinite(target.value) || !(target.sigma_lo > 0) || !(target.sigma_hi > 0) || !std::isfinite(target.sigma_lo) ||
+      !std::isfinite(target.sigma_hi))
+    return fail(error_kind::invalid_argument, "search_facts: the target needs a finite value and positive, finite sigmas");
+  impl& m = *impl_;
+  const impl::read_scope scope(m);
+  auto s = m.prepare("SELECT chunk_id, material, gamma_lo, gamma_hi FROM chunk_facts WHERE gamma_hi >= ?1 AND gamma_lo <= ?2");
+  if (!s) return tl::unexpected(s.error());
+  const double z = reflection_target::z_tolerance;
+  s->bind(1, target.value - z * target.sigma_lo).bind(2, target.value + z * target.sigma_hi);
+  // Split normal: σ_lo below the value, σ_hi above; cdf and pdf share the normalisation
+  // 2 / (√(2π)(σ_lo + σ_hi)).
+  const double norm = 2.0 / (target.sigma_lo + target.sigma_hi);
+  auto cdf = [&](double x) {
+    if (x <= target.value) return norm * target.sigma_lo * 0.5 * std::erfc((target.value - x) / (target.sigma_lo * std::sqrt(2.0)));
+    return norm * (target.sigma_lo * 0.5 + target.sigma_hi * (0.5 * std::erf((x - target.value) / (target.sigma_hi * std::sqrt(2.0)))));
+  };
+  auto pdf = [&](double x) {
+    const double sg = x <= target.value ? target.sigma_lo : target.sigma_hi;
+    const double u = (x - target.value) / sg;
+    return norm / std::sqrt(2 * 3.14159265358979323846) * std::exp(-0.5 * u * u);
+  };
+  struct best {
+    double likelihood, distance;
+    std::string material;
+  };
+  std::unordered_map<long long, best> by_chunk;
+  int rc;
+  while ((rc = s->step()) == SQLITE_ROW) {
+    const long long id = s->i64(0);
+    const double lo = s->f64(2), hi = s->f64(3);
+    double d = 0;
+    if (target.value < lo) d = (lo - target.value) / target.sigma_hi;
+    else if (target.value > hi) d = (target.value - hi) / target.sigma_lo;
+    const double width = hi - lo;
+    const double like = width > 1e-9 ? (cdf(hi) - cdf(lo)) / width : pdf(0.5 * (lo + hi));
+    const best b{like, d, s->text(1)};
+    auto [it, fresh] = by_chunk.emplace(id, b);
+    if (!fresh && like > it->second.likelihood) it->second = b;
+  }
+  if (rc != SQLITE_DONE) return m.fail_sql_u("searching the fact index", rc);
+  std::vector<std::pair<long long, best>> ranked(by_chunk.begin(), by_chunk.end());
+  std::sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) {
+    if (a.second.likelihood != b.second.likelihood) return a.second.likelihood > b.second.likelihood;
+    return a.first < b.first;
+  });
+  if (ranked.size() > std::size_t(k)) ranked.resize(std::size_t(k));
+  std::vector<hit> out;
+  out.reserve(ranked.size());
+  for (auto& [id, b] : ranked) {
+    auto c = get_chunk(id);
+    if (!c) return tl::unexpected(c.error());
+    hit h;
+    h.chunk = std::move(*c);
+    h.fact_rank = int(out.size()) + 1;
+    h.fact_distance = b.distance;
+    h.fact_material = std::move(b.material);
+    h.score = b.likelihood;
     out.push_back(std::move(h));
   }
   return out;

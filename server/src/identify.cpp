@@ -88,7 +88,7 @@ pipeline_result<identify_result> identify_analysis(knowledge_base* kb, const jso
   out.query = rag::build_query(m);
   if (req.rag) {
     if (!kb) return tl::unexpected(pipeline_error{"internal", "identify with RAG needs a knowledge base"});
-    auto hits = rag::hybrid_search(kb->store, *kb->embedder, out.query, req.kb.retrieval);
+    auto hits = rag::hybrid_search(kb->store, *kb->embedder, out.query, rag::reflection_target_of(m), req.kb.retrieval);
     if (!hits) return tl::unexpected(from_rag(hits.error(), "knowledge base " + kb->path.string()));
     out.hits = std::move(*hits);
   }

@@ -62,6 +62,18 @@ tl::expected<dsp::geometry_hint, std::string> geometry_from_json(const json& j) 
       break;
   }
   if (!r) return tl::unexpected(r.error());
+  for (const char* key : {"hollow", "solid"}) {
+    if (!j.contains(key)) continue;
+    if (!j[key].is_boolean()) return tl::unexpected("geometry." + std::string(key) + " must be true or false");
+    const bool hollow = j[key].get<bool>() == (std::string_view(key) == "hollow");
+    if (g.hollow && *g.hollow != hollow) return tl::unexpected(std::string("geometry.hollow and geometry.solid contradict each other"));
+    g.hollow = hollow;
+  }
+  if (j.contains("wall_thickness_m")) {
+    auto t = number_field(j, "geometry", "wall_thickness_m");
+    if (!t) return tl::unexpected(t.error());
+    g.wall_thickness_m = *t;
+  }
   auto v = dsp::validate(g);
   if (!v) return tl::unexpected(v.error().message);
   return g;
@@ -75,6 +87,8 @@ json geometry_to_json(const dsp::geometry_hint& g) {
     case dsp::shape_kind::plate: j["width_m"] = g.width_m; j["height_m"] = g.height_m; break;
     case dsp::shape_kind::box: j["width_m"] = g.width_m; j["height_m"] = g.height_m; j["depth_m"] = g.depth_m; break;
   }
+  if (g.hollow) j["hollow"] = *g.hollow;
+  if (g.wall_thickness_m) j["wall_thickness_m"] = *g.wall_thickness_m;
   return j;
 }
 

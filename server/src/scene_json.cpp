@@ -859,6 +859,15 @@ json scene_to_json(const scene_spec& s) {
           {"clutter", clutter}};
 }
 
+// The geometry hint a dataset ships for an object: its shape, and "hollow": true for thin-walled
+// containers — what a camera (or the person placing the object) knows, never the wall's thickness
+// or material. Solid bodies get no solid/hollow key: a box seen from outside may be either.
+json hint_json(const dsp::scene_object& o) {
+  json g = geometry_to_json(o.shape.shape);
+  if (o.mat.model == dsp::material_model::layered) g["hollow"] = true;
+  return g;
+}
+
 json truth_to_json(const dsp::object_truth& t) {
   return {{"name", t.name},
           {"material", t.material},
@@ -955,7 +964,7 @@ tl::expected<dataset_summary, std::string> write_dataset(const scene_spec& s, co
   if (auto r = out.json_file("truth.json", truth); !r) return unexpected(r.error());
   if (!s.scene.objects.empty()) {
     e.geometry = "geometry.json";
-    if (auto r = out.json_file("geometry.json", geometry_to_json(s.scene.objects.front().shape.shape)); !r)
+    if (auto r = out.json_file("geometry.json", hint_json(s.scene.objects.front())); !r)
       return unexpected(r.error());
     e.truth = truth;
     e.truth.erase("objects");  // the manifest keeps one copy per capture
@@ -996,7 +1005,7 @@ tl::expected<dataset_summary, std::string> write_object_dataset(const scene_spec
     add_truth_warnings(w->sim, *radar, summary);
     json truth = capture_truth(w->sim, one, *radar, "capture.bin");
     if (auto r = out.json_file(dir + "truth.json", truth); !r) return unexpected(r.error());
-    if (auto r = out.json_file(dir + "geometry.json", geometry_to_json(one.objects.front().shape.shape)); !r)
+    if (auto r = out.json_file(dir + "geometry.json", hint_json(one.objects.front())); !r)
       return unexpected(r.error());
     capture_entry e;
     e.name = s.scene.objects[i].name;

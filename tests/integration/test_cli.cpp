@@ -110,6 +110,18 @@ TEST(Cli, NanAndNegativeGeometry) {
                         "not valid JSON");
   expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{\"shape\":\"cone\",\"radius_m\":1}'"),
                         "not one of sphere, cylinder, plate, box");
+  // The optional container keys are checked too.
+  const std::string cyl = "\"shape\":\"cylinder\",\"radius_m\":0.04,\"height_m\":0.1";
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{" + cyl + ",\"hollow\":\"yes\"}'"),
+                        "geometry.hollow must be true or false");
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{" + cyl +
+                                ",\"hollow\":true,\"solid\":true}'"),
+                        "contradict");
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{" + cyl + ",\"wall_thickness_m\":3}'"),
+                        "wall_thickness_m must be a finite number in (0, 0.05) metres (got 3)");
+  expect_one_clear_line(run_cli("analyze " + f + " --cfg " + paper_cfg + " --geometry '{" + cyl +
+                                ",\"solid\":true,\"wall_thickness_m\":0.003}'"),
+                        "says it is solid");
 }
 
 TEST(Cli, AllZeroCaptureHasNoTarget) {

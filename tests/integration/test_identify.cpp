@@ -100,10 +100,13 @@ TEST(Identify, PaperPresetAblationWithBuiltinReasoner) {
   }
   // The paper's Table 2 is 7/7 with the knowledge base and 2/7 without. Without it only physics
   // is known: conductors are metal, a dielectric cannot be named — exactly 2/7 here too. With it
-  // the built-in reasoner reaches 6/7: the glass cup (thin 2.5 mm wall, Γ_f 0.65) and the
-  // porcelain cup (Γ_f 0.61) overlap within their 68 % intervals and have nearly the same shape,
-  // so glass vs ceramic is decided by priors (materials.md §7; see the closing note of the RAG
-  // issue). The assertion is the measured figure, not the paper's.
+  // the built-in reasoner reaches 6/7. The glass cup (2.5 mm wall, Γ_f 0.65) and the porcelain cup
+  // (Γ_f 0.61) overlap within their 68 % intervals: both are thin walls near a reflection maximum,
+  // and not even the spectrum across the chirp separates them (docs/physics.md §8: posterior
+  // ratio 1.08 with four sub-bands), so glass vs ceramic is decided by priors. The dataset's hints
+  // say which objects are hollow (what a camera sees); without that, a 7 × 22 cm cylinder reading
+  // ε 2.7 is better explained by solid plastic than by a 3 mm glass wall, and the glass bottle
+  // goes too. The assertion is the measured figure, not the paper's.
   EXPECT_GE(with_rag, 6);
   EXPECT_EQ(without_rag, 2);
   std::cout << "[ablation] with RAG " << with_rag << "/7, without RAG " << without_rag << "/7\n";
@@ -126,12 +129,11 @@ TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
   auto& req = reqs[0].second;
   req.rag = true;
 
-  // A knowledge base without the shipped documents: this tests the open-set path (upload → chunks
-  // → retrieval → reasoning → citation) on its own. With the shipped documents beside it, the
-  // lexical/hashed retrieval ranks the short upload too low for k = 6 (a known gap, see the note).
+  // The shipped documents are loaded (as for every user): the upload has to reach the reasoner
+  // past ~60 long chunks that share the query's vocabulary — through the fact index, since text
+  // retrieval alone ranked it 56th. A user's other upload sits beside it.
   kb_options ko;
   ko.db = dir / "kb.sqlite";
-  ko.builtin_docs = false;
   auto kb = open_knowledge_base(ko);
   ASSERT_TRUE(kb) << kb.error().message;
   const fs::path other = dir / "plastics.md";
@@ -154,7 +156,12 @@ TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
   auto after = identify_with(&*kb, req);
   ASSERT_TRUE(after) << after.error().message;
   const json& id = after->json["identification"];
-  EXPECT_NE(id["material"].get<std::string>().find("irconia"), std::string::npos) << id.dump(2);
+  std::string retrieved;  // for the failure message: what reached the reasoner, and from which list
+  for (const auto& h : after->hits)
+    retrieved += "  chunk " + std::to_string(h.chunk.id) + " " + h.chunk.document + " bm25 #" +
+                 std::to_string(h.bm25_rank.value_or(0)) + " vector #" + std::to_string(h.vector_rank.value_or(0)) +
+                 " facts #" + std::to_string(h.fact_rank.value_or(0)) + " " + h.fact_material + "\n";
+  EXPECT_NE(id["material"].get<std::string>().find("irconia"), std::string::npos) << id.dump(2) << retrieved;
   EXPECT_EQ(id["category"], "ceramic");
   bool cites_upload = false;
   for (const auto& c : id["citations"]) cites_upload |= c["document"] == "zirconia.md";

@@ -273,3 +273,23 @@ TEST(Layouts, InterleavedAndFourLaneCapturesMeasureTheSame) {
     EXPECT_TRUE(b->json["capture"]["layout"]["interleaved"].get<bool>());
   }
 }
+
+TEST(GeometryHint, ContainerKeysRoundTripIntoTheAnalysis) {
+  // "hollow"/"solid" and "wall_thickness_m" are optional additions to conventions.md §4 for the
+  // reasoners: they must survive parsing and reach the analysis JSON the reasoners read.
+  auto g = geometry_from_json(nlohmann::json::parse(R"({"shape": "cylinder", "radius_m": 0.04, "height_m": 0.1,
+                                                        "solid": false, "wall_thickness_m": 0.0025})"));
+  ASSERT_TRUE(g) << g.error();
+  ASSERT_TRUE(g->hollow);
+  EXPECT_TRUE(*g->hollow);
+  ASSERT_TRUE(g->wall_thickness_m);
+  EXPECT_DOUBLE_EQ(*g->wall_thickness_m, 0.0025);
+  const auto j = geometry_to_json(*g);
+  EXPECT_EQ(j["hollow"], true);
+  EXPECT_DOUBLE_EQ(j["wall_thickness_m"].get<double>(), 0.0025);
+  EXPECT_FALSE(j.contains("solid"));
+  // Without them the hint is exactly the four-key shape of conventions.md §4.
+  auto plain = geometry_from_json(nlohmann::json::parse(R"({"shape": "sphere", "radius_m": 0.0315})"));
+  ASSERT_TRUE(plain);
+  EXPECT_EQ(geometry_to_json(*plain), nlohmann::json::parse(R"({"shape": "sphere", "radius_m": 0.0315})"));
+}

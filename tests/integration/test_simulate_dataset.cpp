@@ -127,7 +127,14 @@ TEST(SimulateDataset, PaperPresetWritesEveryFile) {
     for (const char* key : {"range_m", "angle_deg", "velocity_mps", "rcs_m2", "sigma_pec_m2", "fresnel_coefficient",
                             "relative_permittivity", "apparent_permittivity", "reflection_coefficient", "geometry"})
       EXPECT_TRUE(truth.contains(key)) << names[i] << " " << key;
-    EXPECT_EQ(read_json(d / c["geometry"].get<std::string>()), truth["geometry"]);
+    // The hint is the true outer shape, plus "hollow" for the thin-walled containers (what a camera
+    // would add); it never gives the wall's thickness or material away.
+    json hint = read_json(d / c["geometry"].get<std::string>());
+    const bool walled = names[i] != "metal_bottle" && names[i] != "metal_box";
+    EXPECT_EQ(hint.value("hollow", false), walled) << names[i];
+    EXPECT_FALSE(hint.contains("wall_thickness_m")) << names[i];
+    hint.erase("hollow");
+    EXPECT_EQ(hint, truth["geometry"]);
     // The capture decodes in the announced layout and the object is where the truth says.
     auto cap = dsp::decode_capture(read_bytes(d / c["capture"].get<std::string>()), *cfg, layout);
     ASSERT_TRUE(cap) << cap.error().message;

@@ -188,3 +188,36 @@ TEST(BuildQuery, FresnelOnlyAndNothing) {
   EXPECT_TRUE(has(build_query(m), "0.410")) << build_query(m);
   EXPECT_FALSE(build_query(measurement{}).empty());
 }
+
+TEST(ReflectionTarget, FromTheMeasurement) {
+  // Normal incidence: the Fresnel coefficient and its interval, σ at least 3 % of Γ_f.
+  measurement m = dielectric(6.0, 5.0, 7.2);
+  auto t = reflection_target_of(m);
+  ASSERT_TRUE(t);
+  EXPECT_DOUBLE_EQ(t->value, m.fresnel_coefficient->value);
+  EXPECT_NEAR(t->sigma_lo, m.fresnel_coefficient->value - *m.fresnel_coefficient->lo, 1e-12);
+  EXPECT_NEAR(t->sigma_hi, *m.fresnel_coefficient->hi - m.fresnel_coefficient->value, 1e-12);
+  m = dielectric(6.0, 5.99, 6.01);
+  t = reflection_target_of(m);
+  ASSERT_TRUE(t);
+  EXPECT_NEAR(t->sigma_lo, 0.03 * t->value, 1e-12);
+  EXPECT_NEAR(t->sigma_hi, 0.03 * t->value, 1e-12);
+  // At 40° a TM reflection is weaker than at normal incidence: the target is its normal-incidence
+  // equivalent, the Γ of the same permittivity at 0°.
+  m = dielectric(6.0, 5.99, 6.01);
+  m.incidence_deg = 40;
+  const double psi = 40 * 3.14159265358979323846 / 180;
+  const double eps = 6.0, s = std::sin(psi) * std::sin(psi), c = std::cos(psi);
+  const double tm = (eps * c - std::sqrt(eps - s)) / (eps * c + std::sqrt(eps - s));  // eq. 8, lossless
+  m.fresnel_coefficient->value = std::fabs(tm);
+  t = reflection_target_of(m);
+  ASSERT_TRUE(t);
+  EXPECT_NEAR(t->value, (std::sqrt(6.0) - 1) / (std::sqrt(6.0) + 1), 1e-6);
+  // Conductor-like: Γ 1; nothing to search without a Fresnel coefficient.
+  measurement metal;
+  metal.conductor_like = true;
+  t = reflection_target_of(metal);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->value, 1.0);
+  EXPECT_FALSE(reflection_target_of(measurement{}));
+}

@@ -1,7 +1,9 @@
 // The builtin embedder, FTS5 BM25, vector and hybrid (RRF) ranking on a small materials corpus.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <set>
 #include <thread>
 
 #include "llmaterial/rag/store.hpp"
@@ -287,4 +289,89 @@ TEST(Retrieval, EmptyStoreGivesNoHits) {
   auto hits = hybrid_search(*s, *emb, "porcelain");
   ASSERT_TRUE(hits) << hits.error().message;
   EXPECT_TRUE(hits->empty());
+}
+
+// ---- the fact index (store.hpp search_facts; hybrid_search with a reflection target) ---------
+
+namespace {
+
+double fresnel(double eps) { return (std::sqrt(eps) - 1) / (std::sqrt(eps) + 1); }
+
+// A store where the text lists favour long generic chunks and only one short chunk states the
+// measured material: many sections that share the query's vocabulary, and one sentence about ZTA.
+knowledge_store crowded_store(embedder& emb) {
+  auto s = knowledge_store::open(":memory:");
+  EXPECT_TRUE(s) << s.error().message;
+  chunk_options small;
+  small.target_chars = 300;
+  small.max_chars = 700;
+  std::string generic = "# Strong reflection and high permittivity\n\n";
+  for (int i = 0; i < 40; ++i)
+    generic += "## Note " + std::to_string(i) + "\n\nA very high apparent permittivity and a strong reflection: the relative "
+               "permittivity of a lossy sample near 60 GHz, solid body, box, Fresnel coefficient, dielectric, not a "
+               "conductor. Relative permittivity " + std::to_string(30 + i) + ".\n\n";
+  EXPECT_TRUE(s->add_document(bytes_of(generic), "generic.md", emb, true, small));
+  EXPECT_TRUE(s->add_document(bytes_of(k_dielectrics), "dielectrics.md", emb, true, small));
+  const std::string zta = "# ZTA\n\nZirconia-toughened alumina has a relative permittivity of about 14 (range 13 to 15).\n";
+  EXPECT_TRUE(s->add_document(bytes_of(zta), "zta.md", emb, false, small));
+  return std::move(*s);
+}
+
+const std::string k_strong_query =
+    "relative permittivity 14.0 (12.5 to 15.6): very high apparent permittivity, strong reflection; Fresnel coefficient "
+    "0.58; box 10.0 x 8.0 x 5.0 cm, solid body";
+
+}  // namespace
+
+TEST(FactIndex, RanksTheStatementThatFitsFirst) {
+  auto emb = make_builtin_embedder();
+  auto store = crowded_store(*emb);
+  // ε 14 → Γ 0.578; σ 0.02. Only the ZTA sentence predicts that (alumina 9.8 → 0.516, water 0.70).
+  auto hits = store.search_facts(reflection_target{fresnel(14.0), 0.02, 0.02}, 5);
+  ASSERT_TRUE(hits) << hits.error().message;
+  ASSERT_FALSE(hits->empty());
+  EXPECT_EQ(hits->front().chunk.document, "zta.md");
+  EXPECT_EQ(hits->front().fact_rank, 1);
+  EXPECT_EQ(hits->front().fact_distance, 0.0);
+  EXPECT_NE(hits->front().fact_material.find("lumina"), std::string::npos) << hits->front().fact_material;
+  for (std::size_t i = 1; i < hits->size(); ++i) EXPECT_LE((*hits)[i].score, (*hits)[i - 1].score);
+  // Alumina (9.8 → Γ 0.516) lies 3 σ below: outside the 2.5 σ tolerance, so not listed at all.
+  for (const auto& h : *hits) EXPECT_EQ(h.fact_material.find("99.5"), std::string::npos) << h.fact_material;
+  // A conductor target finds the metals sentence, not the dielectrics.
+  auto metal = store.search_facts(reflection_target{1.0, 0.03, 0.03}, 3);
+  ASSERT_TRUE(metal);
+  ASSERT_FALSE(metal->empty());
+  EXPECT_NE(metal->front().chunk.text.find("conductor"), std::string::npos) << metal->front().chunk.text;
+}
+
+TEST(FactIndex, AShortUploadReachesTheHitsOnlyThroughTheFactList) {
+  auto emb = make_builtin_embedder();
+  auto store = crowded_store(*emb);
+  retrieval_options o;
+  o.k = 6;
+  auto text_only = hybrid_search(store, *emb, k_strong_query, o);
+  ASSERT_TRUE(text_only) << text_only.error().message;
+  auto in = [](const std::vector<hit>& hs) {
+    return std::any_of(hs.begin(), hs.end(), [](const hit& h) { return h.chunk.document == "zta.md"; });
+  };
+  EXPECT_FALSE(in(*text_only)) << "the test needs text lists that miss the upload";
+  auto with = hybrid_search(store, *emb, k_strong_query, reflection_target{fresnel(14.0), 0.02, 0.02}, o);
+  ASSERT_TRUE(with) << with.error().message;
+  EXPECT_EQ(with->size(), 6u);
+  EXPECT_TRUE(in(*with));
+  std::set<long long> ids;
+  for (const auto& h : *with) EXPECT_TRUE(ids.insert(h.chunk.id).second) << "chunk " << h.chunk.id << " twice";
+  // evidence = 0: the fact list only votes in the fusion, and one vote is not enough here.
+  o.evidence = 0;
+  auto vote_only = hybrid_search(store, *emb, k_strong_query, reflection_target{fresnel(14.0), 0.02, 0.02}, o);
+  ASSERT_TRUE(vote_only);
+  EXPECT_FALSE(in(*vote_only));
+}
+
+TEST(FactIndex, BadTargetsAreRefused) {
+  auto emb = make_builtin_embedder();
+  auto store = crowded_store(*emb);
+  EXPECT_FALSE(store.search_facts(reflection_target{0.5, 0.0, 0.02}, 3));
+  EXPECT_FALSE(store.search_facts(reflection_target{std::nan(""), 0.02, 0.02}, 3));
+  EXPECT_FALSE(store.search_facts(reflection_target{0.5, 0.02, 0.02}, 0));
 }

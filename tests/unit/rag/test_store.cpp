@@ -1,6 +1,8 @@
 // knowledge_store: schema, WAL, provenance, re-upload behaviour, crash safety (failing embedder,
 // a process killed mid-ingest and mid-reindex), model/dimension mismatch and reindex.
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -107,6 +109,7 @@ void expect_no_orphans(const std::string& path) {
   EXPECT_EQ(scalar(path, "SELECT count(*) FROM embeddings WHERE chunk_id NOT IN (SELECT id FROM chunks)"), 0);
   EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunks WHERE id NOT IN (SELECT chunk_id FROM embeddings)"), 0);
   EXPECT_EQ(scalar(path, "SELECT (SELECT count(*) FROM chunks) - (SELECT sum(chunks) FROM documents)"), 0);
+  EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts WHERE chunk_id NOT IN (SELECT id FROM chunks)"), 0);
   // FTS5 external content: the index must match the content table exactly
   sqlite3* db = nullptr;
   sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr);
@@ -133,7 +136,7 @@ TEST(KnowledgeStore, OpensEmptyInMemory) {
   EXPECT_FALSE(*none);
 }
 
-TEST(KnowledgeStore, FileStoreIsWalAtSchemaV1AndPersists) {
+TEST(KnowledgeStore, FileStoreIsWalAtSchemaV2AndPersists) {
   temp_dir dir;
   const std::string path = dir.file("kb.sqlite");
   auto emb = make_builtin_embedder();
@@ -146,7 +149,7 @@ TEST(KnowledgeStore, FileStoreIsWalAtSchemaV1AndPersists) {
     id = r->document.id;
   }
   EXPECT_EQ(text_scalar(path, "PRAGMA journal_mode"), "wal");
-  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 1);
+  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 2);
   auto s = knowledge_store::open(path);
   ASSERT_TRUE(s) << s.error().message;
   auto docs = s->list_documents();
@@ -481,4 +484,59 @@ TEST(KnowledgeStore, MovedStoreStaysUsable) {
   knowledge_store moved = std::move(*s);
   EXPECT_GT(moved.chunk_count(), 0);
   EXPECT_FALSE(moved.search_bm25("porcelain", 3)->empty());
+}
+
+namespace {
+void exec_sql(const std::string& path, const char* sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr), SQLITE_OK);
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, &err), SQLITE_OK) << (err ? err : "");
+  sqlite3_free(err);
+  sqlite3_close(db);
+}
+const char* k_facts_doc = "# Facts\n\nPorcelain has a relative permittivity of about 6. Copper is a good conductor.\n";
+}  // namespace
+
+TEST(KnowledgeStore, FactIndexFollowsDocumentsAndUpgradesOldStores) {
+  temp_dir dir;
+  const std::string path = dir.file("kb.sqlite");
+  auto emb = make_builtin_embedder();
+  {
+    auto s = knowledge_store::open(path);
+    ASSERT_TRUE(s) << s.error().message;
+    ASSERT_TRUE(s->add_document(bytes_of(k_facts_doc), "facts.md", *emb));
+  }
+  const long long rows = scalar(path, "SELECT count(*) FROM chunk_facts");
+  EXPECT_GE(rows, 2);  // porcelain (bulk) and copper (conductor)
+  EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts WHERE kind = 'conductor'"), 1);
+  EXPECT_EQ(text_scalar(path, "SELECT value FROM meta WHERE key = 'fact_index_version'"), "1");
+
+  // A store written before the fact index (schema v1, no table, no version): opening upgrades it
+  // and fills the index from the stored chunks.
+  exec_sql(path, "DROP TABLE chunk_facts; DELETE FROM meta WHERE key = 'fact_index_version'; PRAGMA user_version = 1;");
+  {
+    auto s = knowledge_store::open(path);
+    ASSERT_TRUE(s) << s.error().message;
+    auto hits = s->search_facts(reflection_target{(std::sqrt(6.0) - 1) / (std::sqrt(6.0) + 1), 0.02, 0.02}, 3);
+    ASSERT_TRUE(hits) << hits.error().message;
+    ASSERT_EQ(hits->size(), 1u);
+    EXPECT_EQ(hits->front().chunk.document, "facts.md");
+  }
+  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 2);
+  EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts"), rows);
+
+  // An index written by another extractor version is rebuilt (here: emptied and marked old).
+  exec_sql(path, "DELETE FROM chunk_facts; UPDATE meta SET value = '0' WHERE key = 'fact_index_version';");
+  {
+    auto s = knowledge_store::open(path);
+    ASSERT_TRUE(s) << s.error().message;
+    // Removing the document removes its facts (cascade), leaving nothing behind.
+    EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts"), rows);
+    auto doc = s->find_document("facts.md");
+    ASSERT_TRUE(doc && *doc);
+    ASSERT_TRUE(s->remove_document((*doc)->id));
+  }
+  EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts"), 0);
+  expect_no_orphans(path);
 }

@@ -14,6 +14,13 @@ namespace llmaterial::rag {
 /// 0.41; dielectric, not a conductor; solid box; which materials have permittivity near 5.6 ...".
 std::string build_query(const measurement& m);
 
+/// What the fact index is searched for (store.hpp search_facts): the measured Γ_f as its
+/// normal-incidence equivalent (a lossless half-space's Γ at incidence ψ mapped to ψ = 0 through
+/// its permittivity, eqs. 8/15), σ from its 68 % interval and at least 3 % of Γ_f (the σ_PEC
+/// model error the interval does not carry). A conductor-like measurement searches Γ_f = 1 with σ
+/// 0.03. nullopt without a Fresnel coefficient.
+std::optional<reflection_target> reflection_target_of(const measurement& m);
+
 /// The built-in reasoner. With hits (RAG): extracts material facts from the retrieved chunks —
 /// table rows and sentences that give a permittivity value or range, a reflection coefficient or
 /// a conductor statement for a named material, in text it has never seen — scores each candidate

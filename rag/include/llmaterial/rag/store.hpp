@@ -57,6 +57,18 @@ struct hit {
   std::optional<int> vector_rank;   ///< 1-based rank in the cosine list
   std::optional<double> bm25;       ///< raw FTS5 bm25() (lower = better, as SQLite reports)
   std::optional<double> cosine;
+  std::optional<int> fact_rank;          ///< 1-based rank in the fact-index list (search_facts)
+  std::optional<double> fact_distance;   ///< 0 = a stated material's Γ_f range contains the measurement
+  std::string fact_material;             ///< the material whose stated fact matched (fact list only)
+};
+
+/// What the fact index is searched for: a measured Fresnel coefficient Γ_f (normal-incidence
+/// equivalent) with its uncertainty as a split normal (σ below and above the value).
+struct reflection_target {
+  double value = 0;
+  double sigma_lo = 0;
+  double sigma_hi = 0;
+  static constexpr double z_tolerance = 2.5;  ///< spans farther than this many σ do not match
 };
 
 class knowledge_store {
@@ -110,6 +122,15 @@ class knowledge_store {
   /// stored floats, so `cosine` is exact. A zero query vector gives no hits. Errors: mismatch when
   /// the vector's length is not the store's dimension; invalid_argument (k < 1, NaN); storage.
   result<std::vector<hit>> search_vector(std::span<const float> query_vector, int k) const;
+  /// The fact index: chunks that state a material fact (permittivity, apparent permittivity,
+  /// half-space reflection, conductor, a thin wall's reflection, a container's wall) whose
+  /// predicted Γ_f interval [a, b] comes within z_tolerance σ of the target; ranked by the
+  /// likelihood of the measurement under that fact — the split-normal probability mass on [a, b]
+  /// divided by b − a (the density averaged over what the fact allows, so a narrow statement that
+  /// matches beats a broad one that merely contains the value) — then by chunk id. A chunk counts
+  /// with its best fact. `fact_distance` = the distance in σ from the value to [a, b] (0 inside).
+  /// Errors: invalid_argument (k < 1, non-finite or negative σ), storage.
+  result<std::vector<hit>> search_facts(const reflection_target& target, int k) const;
 
  private:
   struct impl;
@@ -121,6 +142,10 @@ struct retrieval_options {
   int k = 6;                 ///< hits returned
   int candidates = 30;       ///< taken from each list before fusion
   double rrf_k = 60.0;       ///< reciprocal-rank-fusion constant
+  /// With a reflection target: the first `evidence` chunks of the fact-index list (the stated
+  /// materials under which the measurement is most likely, all within z_tolerance σ) are always
+  /// among the k hits, replacing the lowest-ranked others when fusion left them out. At most k / 2.
+  int evidence = 2;
 };
 
 /// Hybrid retrieval: BM25 and cosine lists (`candidates` each) fused by reciprocal rank fusion
@@ -128,6 +153,11 @@ struct retrieval_options {
 /// then the lower chunk id. Each hit has both ranks, raw bm25 and cosine where present.
 /// Errors: mismatch when `emb` is not the store's model, backend, invalid_argument (k < 1), storage.
 result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& emb, const std::string& query,
+                                       const retrieval_options& options = {});
+/// The same with a measured reflection: the fact-index list (search_facts, `candidates` long)
+/// joins the fusion as a third list, and `options.evidence` of its exact matches are kept.
+result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& emb, const std::string& query,
+                                       const std::optional<reflection_target>& target,
                                        const retrieval_options& options = {});
 
 }  // namespace llmaterial::rag
