@@ -5,3 +5,4 @@ target_link_libraries(llmaterial_rag_bench PRIVATE llmaterial_rag benchmark::ben
 # the PDF writer the unit tests use, so the benchmark reads a real PDF it made itself
 target_include_directories(llmaterial_rag_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/unit/rag)
 target_compile_options(llmaterial_rag_bench PRIVATE -O2)
+target_compile_definitions(llmaterial_rag_bench PRIVATE LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

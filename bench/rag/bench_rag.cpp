@@ -5,19 +5,28 @@
 //   BM_HybridQuery50k a 50,000-chunk store (built once in a temp file) queried with 2,000 varied
 //                     queries; reports p50/p95/p99 latency of hybrid_search (BM25 + cosine + RRF)
 //   BM_Bm25Query50k, BM_VectorQuery50k         the two halves alone
+//   BM_FactQuery50k, BM_HybridFactQuery50k     the fact-index list alone, and hybrid_search with a
+//                     measured reflection (BM25 + cosine + facts + RRF + evidence slots)
+//   BM_BuiltinIdentify the built-in reasoner on hits retrieved (outside the timing) from a store of
+//                     the shipped kb_docs, for measurements across the regimes; goal < 20 ms
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "llmaterial/rag/reasoner.hpp"
 #include "llmaterial/rag/store.hpp"
 #include "pdf_writer.hpp"
 
@@ -307,6 +316,111 @@ void BM_VectorQuery50k(benchmark::State& state) {
   });
 }
 BENCHMARK(BM_VectorQuery50k)->Unit(benchmark::kMillisecond)->Iterations(2000);
+
+// Measured reflections that cycle over the regimes (plastic, glass, water-like, conductor).
+reflection_target target_for(std::size_t i) {
+  static const double g[] = {0.22, 0.41, 0.65, 1.0};
+  const double v = g[i % 4];
+  return reflection_target{v, 0.03 * v + 0.01, 0.03 * v + 0.01};
+}
+
+void BM_FactQuery50k(benchmark::State& state) {
+  std::size_t i = 0;
+  latency_benchmark(state, [&](const std::string&) {
+    auto r = big().store->search_facts(target_for(i++), 30);
+    if (!r) std::abort();
+    benchmark::DoNotOptimize(r);
+  });
+}
+BENCHMARK(BM_FactQuery50k)->Unit(benchmark::kMillisecond)->Iterations(2000);
+
+void BM_HybridFactQuery50k(benchmark::State& state) {
+  std::size_t i = 0;
+  latency_benchmark(state, [&](const std::string& q) {
+    auto r = hybrid_search(*big().store, *big().emb, q, target_for(i++));
+    if (!r || r->empty()) std::abort();
+    benchmark::DoNotOptimize(r);
+  });
+}
+BENCHMARK(BM_HybridFactQuery50k)->Unit(benchmark::kMillisecond)->Iterations(2000);
+
+// ---- the built-in reasoner after retrieval ------------------------------------------------------
+
+measurement measured(double gamma, double rel_sigma, const char* shape, nlohmann::json geometry) {
+  measurement m;
+  auto eps = [](double g) { return std::pow((1 + g) / (1 - g), 2); };
+  const double lo = gamma * (1 - rel_sigma), hi = std::min(0.999, gamma * (1 + rel_sigma));
+  m.fresnel_coefficient = measured_value{gamma, lo, hi};
+  if (gamma < 0.85) m.relative_permittivity = measured_value{eps(gamma), eps(lo), eps(hi)};
+  else m.conductor_like = true;
+  m.rcs_m2 = measured_value{0.02, 0.019, 0.021};
+  m.snr_db = measured_value{60, 59.9, 60.1};
+  m.range_m = measured_value{0.9, 0.899, 0.901};
+  m.normalization = "geometry";
+  m.calibrated = true;
+  m.near_field = true;
+  m.shape = shape;
+  m.geometry = std::move(geometry);
+  return m;
+}
+
+struct reasoner_case {
+  measurement m;
+  std::vector<hit> hits;
+};
+
+std::vector<reasoner_case>& reasoner_cases(int k) {
+  static std::map<int, std::vector<reasoner_case>> by_k;
+  auto& cases = by_k[k];
+  if (!cases.empty()) return cases;
+  static std::unique_ptr<embedder> emb = make_builtin_embedder();
+  static std::unique_ptr<knowledge_store> store = [] {
+    auto s = knowledge_store::open(":memory:");
+    if (!s) std::abort();
+    auto st = std::make_unique<knowledge_store>(std::move(*s));
+    for (const auto& e : fs::directory_iterator(fs::path(LLMATERIAL_SOURCE_DIR) / "kb_docs")) {
+      if (e.path().extension() != ".md") continue;
+      std::ifstream f(e.path(), std::ios::binary);
+      std::stringstream ss;
+      ss << f.rdbuf();
+      const std::string text = ss.str();
+      if (!st->add_document(bytes_of(text), e.path().filename().string(), *emb, true)) std::abort();
+    }
+    return st;
+  }();
+  const nlohmann::json cup = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.10}};
+  const nlohmann::json bottle = {{"shape", "cylinder"}, {"radius_m", 0.035}, {"height_m", 0.22}, {"hollow", true}};
+  const nlohmann::json block = {{"shape", "box"}, {"width_m", 0.1}, {"height_m", 0.08}, {"depth_m", 0.05}};
+  for (auto m : {measured(0.25, 0.06, "cylinder", bottle), measured(0.41, 0.06, "box", block),
+                 measured(0.65, 0.06, "cylinder", cup), measured(0.69, 0.05, "box", block),
+                 measured(0.99, 0.05, "cylinder", cup)}) {
+    retrieval_options o;
+    o.k = k;
+    auto hits = hybrid_search(*store, *emb, build_query(m), reflection_target_of(m), o);
+    if (!hits) std::abort();
+    cases.push_back({std::move(m), std::move(*hits)});
+  }
+  return cases;
+}
+
+void BM_BuiltinIdentify(benchmark::State& state) {
+  auto& cases = reasoner_cases(int(state.range(0)));
+  std::vector<double> ms;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const auto& c = cases[i++ % cases.size()];
+    const auto a = std::chrono::steady_clock::now();
+    auto id = builtin_identify(c.m, c.hits, true);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count());
+    benchmark::DoNotOptimize(id);
+  }
+  std::sort(ms.begin(), ms.end());
+  state.counters["p50_ms"] = ms[ms.size() / 2];
+  state.counters["p95_ms"] = ms[std::min(ms.size() - 1, std::size_t(0.95 * double(ms.size())))];
+  state.counters["max_ms"] = ms.back();
+  state.counters["hits"] = double(cases.front().hits.size());
+}
+BENCHMARK(BM_BuiltinIdentify)->Arg(6)->Arg(12)->Arg(24)->Unit(benchmark::kMillisecond)->Iterations(500);
 
 }  // namespace
 

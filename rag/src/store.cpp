@@ -284,6 +284,22 @@ struct knowledge_store::impl {
   mutable std::vector<std::int32_t> dots; // scratch
   scan_fn scan = pick_scan();
 
+  // fact-index cache (search_facts): spans narrower than k_narrow sorted by gamma_lo, so a query
+  // visits only [lo − k_narrow, hi]; the few wide ones (containers) are always scanned.
+  static constexpr float k_narrow = 0.12f;
+  struct span_row {
+    float lo, hi;
+    std::int32_t material;  // index into fact_materials
+    long long chunk;
+  };
+  bool facts_valid = false;
+  std::vector<span_row> narrow_spans, wide_spans;
+  std::vector<std::string> fact_materials;
+  mutable std::vector<float> best_like;        // scratch, by chunk id
+  mutable std::vector<const span_row*> best_span;
+  mutable std::vector<long long> touched;
+  result<void> load_facts();
+
   error fail_sql(std::string_view what, int code) const {
     const char* msg = db ? sqlite3_errmsg(db.get()) : sqlite3_errstr(code);
     return error{error_kind::storage, "knowledge base '" + path + "': " + std::string(what) + " failed: " + msg +
@@ -454,7 +470,37 @@ result<void> knowledge_store::impl::refresh_fact_index() {
   for (const auto& [id, text] : rows)
     if (auto r = insert_facts(id, detail::reflection_spans(text)); !r) return r;
   if (auto r = meta_set("fact_index_version", want); !r) return r;
+  facts_valid = false;
   return txn->commit();
+}
+
+result<void> knowledge_store::impl::load_facts() {
+  if (facts_valid) return {};
+  narrow_spans.clear();
+  wide_spans.clear();
+  fact_materials.clear();
+  std::unordered_map<std::string, std::int32_t> names;
+  auto s = prepare("SELECT chunk_id, material, gamma_lo, gamma_hi FROM chunk_facts");
+  if (!s) return tl::unexpected(s.error());
+  int rc;
+  long long max_chunk = 0;
+  while ((rc = s->step()) == SQLITE_ROW) {
+    span_row r;
+    r.chunk = s->i64(0);
+    auto [it, fresh] = names.emplace(s->text(1), std::int32_t(fact_materials.size()));
+    if (fresh) fact_materials.push_back(it->first);
+    r.material = it->second;
+    r.lo = float(s->f64(2));
+    r.hi = float(s->f64(3));
+    max_chunk = std::max(max_chunk, r.chunk);
+    (r.hi - r.lo <= k_narrow ? narrow_spans : wide_spans).push_back(r);
+  }
+  if (rc != SQLITE_DONE) return fail_sql_u("loading the fact index", rc);
+  std::sort(narrow_spans.begin(), narrow_spans.end(), [](const span_row& a, const span_row& b) { return a.lo < b.lo; });
+  best_like.assign(std::size_t(max_chunk) + 1, -1.0f);
+  best_span.assign(std::size_t(max_chunk) + 1, nullptr);
+  facts_valid = true;
+  return {};
 }
 
 result<void> knowledge_store::impl::check(const embedder& emb, std::string_view action) const {
@@ -616,6 +662,7 @@ result<void> knowledge_store::remove_document(long long id) {
                                            std::to_string(id) + " (list the documents to see their ids)");
   if (auto r = txn->commit(); !r) return r;
   impl_->cache_valid = false;
+  impl_->facts_valid = false;
   impl_->chunk_total = -1;
   return {};
 }
@@ -759,6 +806,7 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
   }
   if (auto r = txn->commit(); !r) return tl::unexpected(r.error());
   m.cache_valid = false;
+  m.facts_valid = false;
   m.chunk_total = -1;
   if (!m.model) m.model.emplace(model, dim);
   report.document = std::move(info);
@@ -806,6 +854,7 @@ result<int> knowledge_store::reindex(embedder& emb) {
   if (auto r = m.meta_set("embedding_dim", std::to_string(dim)); !r) return tl::unexpected(r.error());
   if (auto r = txn->commit(); !r) return tl::unexpected(r.error());
   m.cache_valid = false;
+  m.facts_valid = false;
   m.chunk_total = -1;
   m.model.emplace(model, dim);
   return int(ids.size());
@@ -993,59 +1042,66 @@ result<std::vector<hit>> knowledge_store::search_facts(const reflection_target& 
     return fail(error_kind::invalid_argument, "search_facts: the target needs a finite value and positive, finite sigmas");
   impl& m = *impl_;
   const impl::read_scope scope(m);
-  auto s = m.prepare("SELECT chunk_id, material, gamma_lo, gamma_hi FROM chunk_facts WHERE gamma_hi >= ?1 AND gamma_lo <= ?2");
-  if (!s) return tl::unexpected(s.error());
+  if (auto r = m.load_facts(); !r) return tl::unexpected(r.error());
   const double z = reflection_target::z_tolerance;
-  s->bind(1, target.value - z * target.sigma_lo).bind(2, target.value + z * target.sigma_hi);
+  const double a = target.value - z * target.sigma_lo, b = target.value + z * target.sigma_hi;
   // Split normal: σ_lo below the value, σ_hi above; cdf and pdf share the normalisation
   // 2 / (√(2π)(σ_lo + σ_hi)).
   const double norm = 2.0 / (target.sigma_lo + target.sigma_hi);
+  const double r2 = 1.0 / std::sqrt(2.0);
   auto cdf = [&](double x) {
-    if (x <= target.value) return norm * target.sigma_lo * 0.5 * std::erfc((target.value - x) / (target.sigma_lo * std::sqrt(2.0)));
-    return norm * (target.sigma_lo * 0.5 + target.sigma_hi * (0.5 * std::erf((x - target.value) / (target.sigma_hi * std::sqrt(2.0)))));
+    if (x <= target.value) return norm * target.sigma_lo * 0.5 * std::erfc((target.value - x) / target.sigma_lo * r2);
+    return norm * (target.sigma_lo * 0.5 + target.sigma_hi * 0.5 * std::erf((x - target.value) / target.sigma_hi * r2));
   };
   auto pdf = [&](double x) {
-    const double sg = x <= target.value ? target.sigma_lo : target.sigma_hi;
-    const double u = (x - target.value) / sg;
+    const double u = (x - target.value) / (x <= target.value ? target.sigma_lo : target.sigma_hi);
     return norm / std::sqrt(2 * 3.14159265358979323846) * std::exp(-0.5 * u * u);
   };
-  struct best {
-    double likelihood, distance;
-    std::string material;
+  // Each chunk keeps its best span; `touched` lists the chunks seen, to reset the scratch after.
+  m.touched.clear();
+  auto visit = [&](const impl::span_row& r) {
+    if (r.hi < a || r.lo > b) return;
+    const double width = double(r.hi) - double(r.lo);
+    const double like = width > 1e-6 ? (cdf(r.hi) - cdf(r.lo)) / width : pdf(0.5 * (double(r.lo) + r.hi));
+    float& best = m.best_like[std::size_t(r.chunk)];
+    if (best < 0) m.touched.push_back(r.chunk);
+    if (float(like) > best) {
+      best = float(like);
+      m.best_span[std::size_t(r.chunk)] = &r;
+    }
   };
-  std::unordered_map<long long, best> by_chunk;
-  int rc;
-  while ((rc = s->step()) == SQLITE_ROW) {
-    const long long id = s->i64(0);
-    const double lo = s->f64(2), hi = s->f64(3);
-    double d = 0;
-    if (target.value < lo) d = (lo - target.value) / target.sigma_hi;
-    else if (target.value > hi) d = (target.value - hi) / target.sigma_lo;
-    const double width = hi - lo;
-    const double like = width > 1e-9 ? (cdf(hi) - cdf(lo)) / width : pdf(0.5 * (lo + hi));
-    const best b{like, d, s->text(1)};
-    auto [it, fresh] = by_chunk.emplace(id, b);
-    if (!fresh && like > it->second.likelihood) it->second = b;
-  }
-  if (rc != SQLITE_DONE) return m.fail_sql_u("searching the fact index", rc);
-  std::vector<std::pair<long long, best>> ranked(by_chunk.begin(), by_chunk.end());
-  std::sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) {
-    if (a.second.likelihood != b.second.likelihood) return a.second.likelihood > b.second.likelihood;
-    return a.first < b.first;
-  });
-  if (ranked.size() > std::size_t(k)) ranked.resize(std::size_t(k));
+  auto first = std::lower_bound(m.narrow_spans.begin(), m.narrow_spans.end(), float(a) - impl::k_narrow,
+                                [](const impl::span_row& r, float v) { return r.lo < v; });
+  for (auto it = first; it != m.narrow_spans.end() && it->lo <= b; ++it) visit(*it);
+  for (const auto& r : m.wide_spans) visit(r);
+
+  auto better = [&](long long x, long long y) {
+    const float lx = m.best_like[std::size_t(x)], ly = m.best_like[std::size_t(y)];
+    return lx != ly ? lx > ly : x < y;
+  };
+  const std::size_t n = std::min(m.touched.size(), std::size_t(k));
+  std::partial_sort(m.touched.begin(), m.touched.begin() + std::ptrdiff_t(n), m.touched.end(), better);
   std::vector<hit> out;
-  out.reserve(ranked.size());
-  for (auto& [id, b] : ranked) {
+  out.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const long long id = m.touched[i];
     auto c = get_chunk(id);
     if (!c) return tl::unexpected(c.error());
     hit h;
     h.chunk = std::move(*c);
     h.fact_rank = int(out.size()) + 1;
-    h.fact_distance = b.distance;
-    h.fact_material = std::move(b.material);
-    h.score = b.likelihood;
+    const impl::span_row& r = *m.best_span[std::size_t(id)];
+    h.fact_material = m.fact_materials[std::size_t(r.material)];
+    h.fact_distance = target.value < r.lo   ? (r.lo - target.value) / target.sigma_hi
+                      : target.value > r.hi ? (target.value - r.hi) / target.sigma_lo
+                                            : 0.0;
+    h.score = m.best_like[std::size_t(id)];
     out.push_back(std::move(h));
+  }
+  // Reset the scratch for the next query.
+  for (long long id : m.touched) {
+    m.best_like[std::size_t(id)] = -1.0f;
+    m.best_span[std::size_t(id)] = nullptr;
   }
   return out;
 }
