@@ -397,6 +397,23 @@ struct knowledge_store::impl {
     bool owns_ = false;
   };
 
+  // Another process (the CLI beside a daemon) may have committed since the caches were loaded:
+  // SQLite's data_version changes exactly then (this connection's own writes invalidate directly).
+  long long seen_data_version = -1;
+  void notice_other_writers() {
+    auto v = prepare("PRAGMA data_version");
+    if (!v || v->step() != SQLITE_ROW) return;
+    const long long now = v->i64(0);
+    v->reset();
+    if (seen_data_version != -1 && now != seen_data_version) {
+      cache_valid = false;
+      facts_valid = false;
+      chunk_total = -1;
+      if (auto r = load_model(); !r) model.reset();  // the other writer may have reindexed
+    }
+    seen_data_version = now;
+  }
+
   result<void> migrate();
   result<void> refresh_fact_index();
   result<void> insert_facts(long long chunk_id, const std::vector<detail::reflection_span>& spans);
@@ -955,6 +972,7 @@ result<std::vector<hit>> knowledge_store::search_vector(std::span<const float> q
   if (k <= 0) return fail(error_kind::invalid_argument, "search_vector: k must be at least 1 (got " + std::to_string(k) + ")");
   impl& m = *impl_;
   const impl::read_scope scope(m);
+  m.notice_other_writers();
   std::vector<hit> out;
   if (!m.model) return out;
   const std::size_t dim = std::size_t(m.model->second);
@@ -1042,6 +1060,7 @@ result<std::vector<hit>> knowledge_store::search_facts(const reflection_target& 
     return fail(error_kind::invalid_argument, "search_facts: the target needs a finite value and positive, finite sigmas");
   impl& m = *impl_;
   const impl::read_scope scope(m);
+  m.notice_other_writers();
   if (auto r = m.load_facts(); !r) return tl::unexpected(r.error());
   const double z = reflection_target::z_tolerance;
   const double a = target.value - z * target.sigma_lo, b = target.value + z * target.sigma_hi;

@@ -540,3 +540,32 @@ TEST(KnowledgeStore, FactIndexFollowsDocumentsAndUpgradesOldStores) {
   EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts"), 0);
   expect_no_orphans(path);
 }
+
+TEST(KnowledgeStore, AnotherConnectionsWritesAreSeenBySearches) {
+  // A daemon keeps its store open while `llmaterial kb add` writes from another process: the
+  // reader's in-memory vector and fact caches must notice the commit.
+  temp_dir dir;
+  const std::string path = dir.file("kb.sqlite");
+  auto emb = make_builtin_embedder();
+  auto reader = knowledge_store::open(path);
+  ASSERT_TRUE(reader) << reader.error().message;
+  auto writer = knowledge_store::open(path);
+  ASSERT_TRUE(writer) << writer.error().message;
+  ASSERT_TRUE(writer->add_document(bytes_of(k_facts_doc), "facts.md", *emb));
+  const reflection_target porcelain{(std::sqrt(6.0) - 1) / (std::sqrt(6.0) + 1), 0.02, 0.02};
+  auto before = reader->search_facts(porcelain, 5);
+  ASSERT_TRUE(before) << before.error().message;
+  EXPECT_EQ(before->size(), 1u);
+  const std::string q = "Zirconia has a relative permittivity of about 6.1, close to porcelain.";
+  auto v = emb->embed(std::span<const std::string>(&q, 1));
+  ASSERT_TRUE(v);
+  ASSERT_TRUE(reader->search_vector(v->front(), 5));  // loads the vector cache
+  ASSERT_TRUE(writer->add_document(bytes_of("# Zirconia\n\n" + q + "\n"), "zirconia.md", *emb));
+  auto after = reader->search_facts(porcelain, 5);
+  ASSERT_TRUE(after) << after.error().message;
+  EXPECT_EQ(after->size(), 2u);
+  auto vec = reader->search_vector(v->front(), 5);
+  ASSERT_TRUE(vec);
+  ASSERT_FALSE(vec->empty());
+  EXPECT_EQ(vec->front().chunk.document, "zirconia.md");
+}
