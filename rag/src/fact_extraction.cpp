@@ -353,6 +353,28 @@ constexpr category_word category_words[] = {
     {"foamed", "foam"},
 };
 
+// Whether a category word at [.., e) ends its noun phrase ("X is a dense ceramic, ...", "... a
+// ceramic used for ...", "... a ceramic valued for ...") rather than qualifying a following noun
+// ("a glass fibre composite", "a ceramic tile"): punctuation or the sentence's end, a preposition
+// or conjunction, or a participle (a word ending in -ed) or adverb (-ly) after it.
+bool category_word_ends_noun_phrase(std::string_view lower, std::size_t e, std::size_t end) {
+  if (e >= end) return true;
+  const char c = lower[e];
+  if (c == ',' || c == ')' || c == ';' || c == ':' || c == '.') return true;
+  if (c != ' ') return false;
+  std::size_t w = e + 1, w1 = w;
+  while (w1 < end && is_alpha(lower[w1])) ++w1;
+  const std::string_view next = lower.substr(w, w1 - w);
+  static constexpr std::string_view words[] = {"with", "that", "which", "whose", "for", "of", "in", "and", "but",
+                                               "or", "at", "from", "by", "is", "has", "used", "suitable", "known", "made"};
+  for (std::string_view x : words)
+    if (next == x) return true;
+  auto ends_with = [&](std::string_view suf) {
+    return next.size() >= suf.size() + 2 && next.substr(next.size() - suf.size()) == suf;
+  };
+  return ends_with("ed") || ends_with("ly");
+}
+
 std::string_view category_of_word(std::string_view w) {
   for (const auto& c : category_words)
     if (c.word == w) return c.category;
@@ -1114,7 +1136,21 @@ void parse_sentence(const folded& f, sentence s, const std::string& context_cate
       std::size_t b = k0;
       while (b > s.begin && lower[b - 1] == ' ') --b;
       const bool its = b >= s.begin + 3 && lower.substr(b - 3, 3) == "its" && (b - 3 == s.begin || !is_alpha(lower[b - 4]));
-      const bool its_rel = !its && b >= s.begin + 12 && lower.substr(b - 12, 12) == "its relative";
+      // "its relative / complex / measured / dielectric ... permittivity"
+      bool its_rel = false;
+      if (!its) {
+        std::size_t w = b;
+        for (int n = 0; n < 2 && !its_rel; ++n) {
+          std::size_t w0 = w;
+          while (w0 > s.begin && is_alpha(lower[w0 - 1])) --w0;
+          const std::string_view adj = lower.substr(w0, w - w0);
+          if (adj != "relative" && adj != "complex" && adj != "measured" && adj != "effective" && adj != "bulk")
+            break;
+          w = w0;
+          while (w > s.begin && lower[w - 1] == ' ') --w;
+          its_rel = w >= s.begin + 3 && lower.substr(w - 3, 3) == "its" && (w - 3 == s.begin || !is_alpha(lower[w - 4]));
+        }
+      }
       if ((its || its_rel) && !last_subject.empty()) {
         auto v = value_after_keyword(lower, k1, s.end);
         if (v) {
@@ -1254,11 +1290,7 @@ void parse_sentence(const folded& f, sentence s, const std::string& context_cate
           while (e < s.end && (is_alpha(lower[e]) || lower[e] == '-')) ++e;
           if (e == w0) break;
           const std::string_view cat = category_of_word(lower.substr(w0, e - w0));
-          const bool ends_clause = e >= s.end || lower[e] == ',' || lower[e] == ')' ||
-                                   lower.compare(e, 6, " with ") == 0 || lower.compare(e, 6, " that ") == 0 ||
-                                   lower.compare(e, 7, " which ") == 0 || lower.compare(e, 7, " whose ") == 0 ||
-                                   lower.compare(e, 5, " for ") == 0 || lower.compare(e, 4, " of ") == 0 ||
-                                   lower.compare(e, 4, " in ") == 0 || lower.compare(e, 7, " used ") == 0;
+          const bool ends_clause = category_word_ends_noun_phrase(lower, e, s.end);
           if (!cat.empty()) {
             if (ends_clause) category = std::string(cat);
             break;

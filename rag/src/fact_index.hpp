@@ -16,7 +16,7 @@ namespace llmaterial::rag::detail {
 
 /// Bumped whenever fact extraction or the mapping below changes what a chunk predicts: a store
 /// whose recorded version differs rebuilds its fact index when opened.
-inline constexpr int k_fact_index_version = 1;
+inline constexpr int k_fact_index_version = 2;
 
 struct gamma_interval {
   double lo = 0, hi = 0;

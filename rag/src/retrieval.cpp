@@ -11,8 +11,10 @@
 // *state*; the evidence slots make sure the best statements that fit reach the reasoner even when
 // the text lists disagree, since a candidate the reasoner never sees cannot be identified.
 #include <algorithm>
+#include <string>
 #include <unordered_map>
 
+#include "fact_extraction.hpp"
 #include "llmaterial/rag/store.hpp"
 
 namespace llmaterial::rag {
@@ -76,10 +78,17 @@ result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& e
   if (target) {
     auto facts = store.search_facts(*target, candidates);
     if (!facts) return tl::unexpected(facts.error());
+    // Evidence goes to distinct materials: five shipped chunks that all state water must not
+    // take every slot from the one upload that states the measured material.
+    std::vector<std::string> evidence_materials;
     for (hit& h : *facts) {
       const double add = 1.0 / (options.rrf_k + *h.fact_rank);
-      if (int(evidence.size()) < std::min(options.evidence, options.k / 2))
+      const std::string key = detail::material_key(h.fact_material);
+      if (int(evidence.size()) < std::min(options.evidence, options.k / 2) &&
+          std::find(evidence_materials.begin(), evidence_materials.end(), key) == evidence_materials.end()) {
         evidence.push_back(h.chunk.id);
+        evidence_materials.push_back(key);
+      }
       if (auto it = index.find(h.chunk.id); it != index.end()) {
         hit& f = fused[it->second];
         f.score += add;

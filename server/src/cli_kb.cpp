@@ -49,7 +49,7 @@ void add_llm_options(CLI::App* cmd, llm_cli& o) {
       ->capture_default_str();
   cmd->add_option("--ollama-url", o.ollama_url, "Ollama server")->capture_default_str();
   cmd->add_option("--openai-url", o.openai_url, "OpenAI-compatible server (without /v1)")->capture_default_str();
-  cmd->add_option("--model", o.model, "model name (default deepseek-r1:14b for Ollama)");
+  cmd->add_option("--model", o.model, "model name (default deepseek-r1:14b for Ollama; for OpenAI-compatible servers the first one GET /v1/models lists)");
   cmd->add_option("--api-key", o.api_key, "API key for the OpenAI-compatible server (default $OPENAI_API_KEY)");
   cmd->add_option("--first-token-timeout-s", o.first_token_timeout_s, "give up when no token arrives for this long")->capture_default_str();
   cmd->add_option("--total-timeout-s", o.total_timeout_s, "give up on one answer after this long")->capture_default_str();
@@ -70,7 +70,8 @@ llm_settings to_llm_settings(const llm_cli& o) {
   llm_endpoint e;
   e.kind = o.llm;
   e.base_url = o.llm == "ollama" ? o.ollama_url : o.openai_url;
-  e.model = !o.model.empty() ? o.model : (o.llm == "ollama" ? "deepseek-r1:14b" : "default");
+  // OpenAI-compatible without --model: the first model the server lists (llm_identify asks it).
+  e.model = !o.model.empty() ? o.model : (o.llm == "ollama" ? "deepseek-r1:14b" : "");
   e.api_key = o.api_key;
   if (e.api_key.empty()) {
     if (const char* k = std::getenv("OPENAI_API_KEY"); k) e.api_key = k;
@@ -91,7 +92,7 @@ kb_options to_kb_options(const kb_cli& kb, const llm_cli& endpoints) {
     llm_endpoint e;
     e.kind = kb.embedder;
     e.base_url = kb.embedder == "ollama" ? endpoints.ollama_url : endpoints.openai_url;
-    e.model = kb.embed_model.empty() ? (kb.embedder == "ollama" ? "nomic-embed-text" : "default") : kb.embed_model;
+    e.model = kb.embed_model.empty() ? (kb.embedder == "ollama" ? "nomic-embed-text" : "") : kb.embed_model;
     e.api_key = endpoints.api_key;
     o.embed_endpoint = e;
   }

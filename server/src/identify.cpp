@@ -26,7 +26,20 @@ std::unique_ptr<rag::embedder> make_embedder(const kb_options& o, std::string& p
     return nullptr;
   }
   if (o.embedder == "ollama") return make_ollama_embedder(*o.embed_endpoint);
-  if (o.embedder == "openai") return make_openai_embedder(*o.embed_endpoint);
+  if (o.embedder == "openai") {
+    llm_endpoint e = *o.embed_endpoint;
+    if (e.model.empty()) {
+      // The store records the embedding model's name, so it must be the server's real one.
+      auto served = list_openai_models(e);
+      if (!served || served->empty()) {
+        problem = "no embedding model given (--embed-model) and " + e.base_url + " did not list one" +
+                  (served ? std::string() : ": " + served.error().message);
+        return nullptr;
+      }
+      e.model = served->front();
+    }
+    return make_openai_embedder(e);
+  }
   problem = "unknown embedder '" + o.embedder + "' (builtin, ollama or openai)";
   return nullptr;
 }

@@ -64,14 +64,28 @@ void resolve_citations(rag::identification& id, std::span<const rag::hit> hits) 
   }
 }
 
-tl::expected<rag::identification, llm_error> attempt(const llm_settings& settings, const llm_endpoint& e,
+tl::expected<rag::identification, llm_error> attempt(const llm_settings& settings, const llm_endpoint& configured,
                                                      const rag::measurement& m, std::span<const rag::hit> hits,
                                                      bool rag) {
-  if (e.kind != "ollama" && e.kind != "openai")
-    return tl::unexpected(llm_error{llm_error::kind::unsupported, "unknown LLM kind '" + e.kind + "' (ollama or openai)"});
+  if (configured.kind != "ollama" && configured.kind != "openai")
+    return tl::unexpected(llm_error{llm_error::kind::unsupported, "unknown LLM kind '" + configured.kind + "' (ollama or openai)"});
+  std::vector<std::string> warnings;
+  llm_endpoint e = configured;
+  if (e.kind == "openai" && e.model.empty()) {
+    // No model configured: ask the server what it serves (llama.cpp answers any name, vLLM and LM
+    // Studio only the ones they loaded).
+    auto served = list_openai_models(e);
+    if (!served) return tl::unexpected(served.error());
+    if (served->empty())
+      return tl::unexpected(llm_error{llm_error::kind::http, detail::openai_url(e.base_url, "/models") +
+                                                                 " lists no model: load one, or pass --model"});
+    e.model = served->front();
+    if (served->size() > 1)
+      warnings.push_back(describe(e) + ": no model configured; using '" + e.model + "', the first of the " +
+                         std::to_string(served->size()) + " the server lists (pass --model to choose)");
+  }
   const auto deadline = steady::now() + std::chrono::duration_cast<steady::duration>(
                                             std::chrono::duration<double>(std::max(0.001, e.total_timeout_s)));
-  std::vector<std::string> warnings;
   const std::string who = describe(e) + ": ";
 
   llm_prompt prompt = build_prompt(m, hits, rag, e.num_ctx, reasoning_reserve(e.num_ctx));

@@ -281,4 +281,23 @@ tl::expected<void, llm_error> check_health(const llm_endpoint& e) {
   return {};
 }
 
+tl::expected<std::vector<std::string>, llm_error> list_openai_models(const llm_endpoint& e) {
+  http_request req;
+  req.method = "GET";
+  req.url = detail::openai_url(e.base_url, "/models");
+  req.timeouts = {e.connect_timeout_s, e.connect_timeout_s, e.connect_timeout_s, 3 * e.connect_timeout_s};
+  if (!e.api_key.empty()) req.headers.emplace_back("Authorization", "Bearer " + e.api_key);
+  auto res = http_fetch(req);
+  if (!res) return tl::unexpected(detail::from_http(res.error(), e, false));
+  if (res->status != 200) return tl::unexpected(detail::from_status(*res, req.url, e));
+  const auto j = nlohmann::json::parse(res->body, nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("data") || !j["data"].is_array())
+    return tl::unexpected(llm_error{llm_error::kind::protocol, req.url + " did not answer a model list: " +
+                                                                   error_body_message(res->body)});
+  std::vector<std::string> ids;
+  for (const auto& m : j["data"])
+    if (m.is_object() && m.contains("id") && m["id"].is_string()) ids.push_back(m["id"].get<std::string>());
+  return ids;
+}
+
 }  // namespace llmaterial::server

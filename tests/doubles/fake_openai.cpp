@@ -1,5 +1,7 @@
 #include "fake_openai.hpp"
 
+#include <algorithm>
+
 #include "fake_ollama.hpp"  // fake_embedding, split_pieces
 
 namespace llmaterial::test {
@@ -41,6 +43,10 @@ void fake_openai::set_default_chat(openai_chat_script s) {
 void fake_openai::set_models(std::vector<std::string> models) {
   std::lock_guard lock(mu_);
   models_ = std::move(models);
+}
+void fake_openai::set_route_by_model(bool on) {
+  std::lock_guard lock(mu_);
+  route_by_model_ = on;
 }
 void fake_openai::set_models_status(int status) {
   std::lock_guard lock(mu_);
@@ -89,6 +95,18 @@ void fake_openai::handle(const recorded_request& r, response_writer& w) {
     w.send(401, "application/json",
            openai_error_object("Incorrect API key provided.", "invalid_request_error", "invalid_api_key"));
     return;
+  }
+  if (r.method == "POST" && (target_is(r, "/v1/chat/completions") || target_is(r, "/v1/embeddings"))) {
+    bool refuse = false;
+    const std::string model = r.json.is_object() ? r.json.value("model", "") : "";
+    {
+      std::lock_guard lock(mu_);
+      refuse = route_by_model_ && std::find(models_.begin(), models_.end(), model) == models_.end();
+    }
+    if (refuse) {
+      w.send(404, "application/json", vllm_flat_error("The model `" + model + "` does not exist.", "NotFoundError", 404));
+      return;
+    }
   }
   if (r.method == "POST" && target_is(r, "/v1/chat/completions")) return chat(r, w);
   if (r.method == "POST" && target_is(r, "/v1/embeddings")) return embeddings(r, w);

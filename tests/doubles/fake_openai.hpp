@@ -45,8 +45,12 @@ class fake_openai {
 
   void push_chat(openai_chat_script s);
   void set_default_chat(openai_chat_script s);
-  /// Models listed by /v1/models (default {"qwen3-8b"}). Chat accepts any model (llama.cpp does).
+  /// Models listed by /v1/models (default {"qwen3-8b"}). Chat accepts any model (llama.cpp does)
+  /// unless set_route_by_model(true).
   void set_models(std::vector<std::string> models);
+  /// vLLM / LM Studio behaviour: a chat or embeddings request naming a model that is not listed
+  /// gets 404 {"object":"error","message":"The model `x` does not exist.","type":"NotFoundError",...}.
+  void set_route_by_model(bool on);
   /// Status of /v1/models (503 answers llama.cpp's "Loading model" body).
   void set_models_status(int status);
   /// When non-empty, requests without `Authorization: Bearer <key>` get 401.
@@ -72,6 +76,7 @@ class fake_openai {
   std::optional<openai_chat_script> default_;
   std::vector<std::string> models_{"qwen3-8b"};
   int models_status_ = 200;
+  bool route_by_model_ = false;
   std::string api_key_;
   int embed_dim_ = 8;
   bool embed_reversed_ = false;

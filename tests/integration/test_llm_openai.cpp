@@ -318,3 +318,36 @@ TEST(AnswerParsing, ThinkTagVariants) {
   EXPECT_TRUE(contains(bad.error(), "not valid JSON")) << bad.error();
   EXPECT_EQ(*server::parse_answer_json("Sure! {\"a\": 1} Hope that helps."), json({{"a", 1}}));
 }
+
+TEST_F(OpenAiLlm, NoModelConfiguredUsesTheOneTheServerServes) {
+  // vLLM and LM Studio route by model and refuse a name they do not serve: without --model the
+  // client asks GET /v1/models and uses what is listed.
+  fake.set_models({"Qwen/Qwen2.5-7B-Instruct"});
+  fake.set_route_by_model(true);
+  ep.model = "";
+  fake.push_chat(fake_openai::reasoning("", "Soda-lime glass [chunk 12]."));
+  fake.push_chat(fake_openai::answer(glass_answer().dump()));
+  auto r = run();
+  ASSERT_TRUE(r) << r.error();
+  EXPECT_EQ(*r->model, "Qwen/Qwen2.5-7B-Instruct");
+  EXPECT_EQ(fake.requests_to("/v1/models").size(), 1u);
+  for (const auto& q : fake.requests_to("/v1/chat/completions")) EXPECT_EQ(q.json["model"], "Qwen/Qwen2.5-7B-Instruct");
+  for (const auto& w : r->warnings) EXPECT_FALSE(contains(w, "first of")) << w;
+
+  // Several served: the first, with a warning that says how to choose.
+  fake.set_models({"llama-3.2-3b", "qwen3-8b"});
+  fake.push_chat(fake_openai::reasoning("", "Soda-lime glass [chunk 12]."));
+  fake.push_chat(fake_openai::answer(glass_answer().dump()));
+  r = run();
+  ASSERT_TRUE(r) << r.error();
+  EXPECT_EQ(*r->model, "llama-3.2-3b");
+  bool warned = false;
+  for (const auto& w : r->warnings) warned |= contains(w, "first of the 2") && contains(w, "--model");
+  EXPECT_TRUE(warned);
+
+  // A name the server does not serve is its 404, reported with the server's message.
+  ep.model = "default";
+  r = run();
+  ASSERT_FALSE(r);
+  EXPECT_TRUE(contains(r.error(), "The model `default` does not exist")) << r.error();
+}

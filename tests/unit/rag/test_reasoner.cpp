@@ -272,40 +272,8 @@ TEST(BuiltinReasoner, DeterministicJson) {
   EXPECT_EQ(to_json(builtin_identify(m, hits, true)).dump(), to_json(builtin_identify(m, hits, true)).dump());
 }
 
-TEST(BuiltinReasoner, TenHitsFromTheShippedDocumentsUnderTwentyMilliseconds) {
-  // Ten real chunks of kb_docs (tables included).
-  std::vector<hit> hits;
-  long long id = 1;
-  for (const auto& e : std::filesystem::directory_iterator(std::string(LLMATERIAL_SOURCE_DIR) + "/kb_docs")) {
-    std::ifstream in(e.path());
-    std::stringstream ss;
-    ss << in.rdbuf();
-    const std::string text = ss.str();
-    auto doc = parse_document({reinterpret_cast<const std::byte*>(text.data()), text.size()}, e.path().filename().string());
-    ASSERT_TRUE(doc) << doc.error().message;
-    for (const auto& c : chunk_document(*doc)) {
-      if (c.text.find('|') == std::string::npos) continue;  // prefer table chunks: the heaviest to read
-      hit h;
-      h.chunk.id = id++;
-      h.chunk.document = doc->name;
-      h.chunk.text = c.text;
-      h.chunk.heading_path = c.heading_path;
-      hits.push_back(std::move(h));
-      if (hits.size() == 10) break;
-    }
-    if (hits.size() == 10) break;
-  }
-  ASSERT_EQ(hits.size(), 10u);
-  auto m = dielectric(5.7, 5.1, 6.4);
-  m.shape = "cylinder";
-  m.geometry = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}};
-  const auto t0 = std::chrono::steady_clock::now();
-  constexpr int runs = 20;
-  for (int i = 0; i < runs; ++i) (void)builtin_identify(m, hits, true);
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / runs;
-  EXPECT_LT(ms, 20.0);
-  std::cout << "[builtin_identify] " << ms << " ms for 10 hits\n";
-}
+// The < 20 ms goal of builtin_identify after retrieval is measured by bench/rag BM_BuiltinIdentify
+// (docs/performance.md), not by a timed unit test.
 
 // ---------------------------------------------------------------------------------------------
 // The fact extractor on its own: the sentence and table forms it must read in unseen text.
@@ -355,6 +323,33 @@ TEST(FactExtraction, SentenceForms) {
   EXPECT_TRUE(find_fact(f, "tungsten")->conductor);
   EXPECT_EQ(find_fact(f, "tungsten")->category, "metal");
   EXPECT_EQ(find_fact(f, "glass"), nullptr) << "a negated statement is not a fact";
+}
+
+TEST(FactExtraction, TheSubjectSentenceMayGoOnAfterTheCategory) {
+  // "X is a ... ceramic used for / valued for / and ..." names X's category, and the next
+  // sentence's "Its (relative | complex | measured) permittivity" refers to X.
+  const auto f = facts_of(
+      "Yttria-stabilised zirconia is a dense white technical ceramic used for implants. Its complex permittivity at "
+      "60 GHz is ε = 25 − j0.05. Aluminium nitride is a ceramic valued for its thermal conductivity. Its relative "
+      "permittivity is between 8.4 and 8.9. Barium tetratitanate is a ceramic, widely used in filters. Its measured "
+      "permittivity is about 39. Basalt fibre is a glass fibre material. Its relative permittivity is 5.");
+  const auto* ysz = find_fact(f, "yttria-stabilised zirconia");
+  ASSERT_NE(ysz, nullptr);
+  ASSERT_TRUE(ysz->eps);
+  EXPECT_NEAR(ysz->eps->lo, 25, 1e-9);
+  EXPECT_EQ(ysz->category, "ceramic");
+  const auto* aln = find_fact(f, "aluminium nitride");
+  ASSERT_NE(aln, nullptr);
+  EXPECT_NEAR(aln->eps->lo, 8.4, 1e-9);
+  EXPECT_NEAR(aln->eps->hi, 8.9, 1e-9);
+  EXPECT_EQ(aln->category, "ceramic");
+  ASSERT_NE(find_fact(f, "barium tetratitanate"), nullptr);
+  EXPECT_EQ(find_fact(f, "barium tetratitanate")->category, "ceramic");
+  // "a glass fibre material": glass qualifies a noun, it is not the category.
+  for (const auto& x : f)
+    if (x.key.find("basalt") != std::string::npos) {
+      EXPECT_NE(x.category, "glass") << x.evidence;
+    }
 }
 
 TEST(FactExtraction, WhatIsNotAMaterialFact) {

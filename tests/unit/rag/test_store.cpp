@@ -12,6 +12,7 @@
 #include <fstream>
 #include <string>
 
+#include "../../../rag/src/fact_index.hpp"
 #include "llmaterial/rag/store.hpp"
 #include "pdf_writer.hpp"
 
@@ -510,7 +511,8 @@ TEST(KnowledgeStore, FactIndexFollowsDocumentsAndUpgradesOldStores) {
   const long long rows = scalar(path, "SELECT count(*) FROM chunk_facts");
   EXPECT_GE(rows, 2);  // porcelain (bulk) and copper (conductor)
   EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts WHERE kind = 'conductor'"), 1);
-  EXPECT_EQ(text_scalar(path, "SELECT value FROM meta WHERE key = 'fact_index_version'"), "1");
+  EXPECT_EQ(text_scalar(path, "SELECT value FROM meta WHERE key = 'fact_index_version'"),
+            std::to_string(detail::k_fact_index_version));
 
   // A store written before the fact index (schema v1, no table, no version): opening upgrades it
   // and fills the index from the stored chunks.

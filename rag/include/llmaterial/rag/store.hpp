@@ -142,10 +142,11 @@ struct retrieval_options {
   int k = 6;                 ///< hits returned
   int candidates = 30;       ///< taken from each list before fusion
   double rrf_k = 60.0;       ///< reciprocal-rank-fusion constant
-  /// With a reflection target: the first `evidence` chunks of the fact-index list (the stated
-  /// materials under which the measurement is most likely, all within z_tolerance σ) are always
-  /// among the k hits, replacing the lowest-ranked others when fusion left them out. At most k / 2.
-  int evidence = 2;
+  /// With a reflection target: the best chunk of each of the first `evidence` distinct materials
+  /// of the fact-index list (the stated materials under which the measurement is most likely, all
+  /// within z_tolerance σ) is always among the k hits, replacing the lowest-ranked others when
+  /// fusion left it out. At most k / 2.
+  int evidence = 3;
 };
 
 /// Hybrid retrieval: BM25 and cosine lists (`candidates` each) fused by reciprocal rank fusion

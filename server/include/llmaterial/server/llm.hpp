@@ -163,6 +163,10 @@ tl::expected<chat_result, llm_error> chat(const llm_endpoint& e, const chat_requ
 /// model list). Uses connect_timeout_s for every phase.
 tl::expected<void, llm_error> check_health(const llm_endpoint& e);
 
+/// GET {base}/v1/models: the ids the OpenAI-compatible server serves, in its order. Used when no
+/// model is configured: vLLM and LM Studio route by `model` and refuse a name they do not serve.
+tl::expected<std::vector<std::string>, llm_error> list_openai_models(const llm_endpoint& e);
+
 /// Reads the error message out of any error body shape of peers.md C.5: {"error":{"message",...}},
 /// {"error":"..."}, {"object":"error","message"}, {"detail":"..."}, {"message":"..."}, plain text,
 /// empty. Adds type/code when present ("Loading model (unavailable_error, 503)").
