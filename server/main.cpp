@@ -189,6 +189,7 @@ int main(int argc, char** argv) {
         req.geometry = *g;
       }
       req.rag = !id_no_rag;
+      if (auto c = load_llm_config(id_llm); !c) return report({"invalid_argument", c.error()});
       req.llm = id_llm.llm;
       req.llm_config = to_llm_settings(id_llm);
       req.kb = to_kb_options(id_kb, id_llm);

@@ -46,13 +46,63 @@ std::string pad(const std::string& s, std::size_t width) {
 void add_llm_options(CLI::App* cmd, llm_cli& o) {
   cmd->add_option("--llm", o.llm, "reasoner: builtin (offline, default), ollama or openai (OpenAI-compatible: llama.cpp, vLLM, LM Studio)")
       ->check(CLI::IsMember({"builtin", "ollama", "openai"}))
-      ->capture_default_str();
-  cmd->add_option("--ollama-url", o.ollama_url, "Ollama server")->capture_default_str();
-  cmd->add_option("--openai-url", o.openai_url, "OpenAI-compatible server (without /v1)")->capture_default_str();
-  cmd->add_option("--model", o.model, "model name (default deepseek-r1:14b for Ollama; for OpenAI-compatible servers the first one GET /v1/models lists)");
-  cmd->add_option("--api-key", o.api_key, "API key for the OpenAI-compatible server (default $OPENAI_API_KEY)");
+      ->capture_default_str()
+      ->each([&o](const std::string&) { o.llm_given = true; });
+  cmd->add_option("--llm-config", o.config,
+                  "JSON config with the LLM backend and endpoints (default $LLMATERIAL_CONFIG or ~/.config/llmaterial/config.json)");
+  auto endpoint = [&o](const std::string&) { o.endpoint_given = true; };
+  cmd->add_option("--ollama-url", o.ollama_url, "Ollama server")->capture_default_str()->each(endpoint);
+  cmd->add_option("--openai-url", o.openai_url, "OpenAI-compatible server (without /v1)")->capture_default_str()->each(endpoint);
+  cmd->add_option("--model", o.model, "model name (default deepseek-r1:14b for Ollama; for OpenAI-compatible servers the first one GET /v1/models lists)")
+      ->each(endpoint);
+  cmd->add_option("--api-key", o.api_key, "API key for the OpenAI-compatible server (default $OPENAI_API_KEY)")->each(endpoint);
   cmd->add_option("--first-token-timeout-s", o.first_token_timeout_s, "give up when no token arrives for this long")->capture_default_str();
   cmd->add_option("--total-timeout-s", o.total_timeout_s, "give up on one answer after this long")->capture_default_str();
+}
+
+std::optional<fs::path> default_config_path() {
+  if (const char* p = std::getenv("LLMATERIAL_CONFIG"); p && *p) return fs::path(p);
+  fs::path candidate;
+  if (const char* x = std::getenv("XDG_CONFIG_HOME"); x && *x) candidate = fs::path(x) / "llmaterial" / "config.json";
+  else if (const char* h = std::getenv("HOME"); h && *h) candidate = fs::path(h) / ".config" / "llmaterial" / "config.json";
+  std::error_code ec;
+  if (!candidate.empty() && fs::exists(candidate, ec)) return candidate;
+  return std::nullopt;
+}
+
+tl::expected<void, std::string> load_llm_config(llm_cli& o) {
+  std::optional<fs::path> path;
+  if (!o.config.empty()) path = fs::path(o.config);
+  else path = default_config_path();
+  if (!path) return {};
+  auto text = read_text_file(*path);
+  if (!text) return tl::unexpected(text.error());
+  const json j = json::parse(*text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return tl::unexpected(path->string() + ": not a JSON object");
+  for (const auto& [k, v] : j.items())
+    if (k != "llm") return tl::unexpected(path->string() + ": unknown key '" + k + "' (the config has one key, \"llm\")");
+  if (!j.contains("llm")) return {};
+  json llm = j["llm"];
+  if (!llm.is_object()) return tl::unexpected(path->string() + ": \"llm\" must be an object");
+  std::string backend;
+  if (llm.contains("backend")) {
+    if (!llm["backend"].is_string()) return tl::unexpected(path->string() + ": llm.backend must be builtin, ollama or openai");
+    backend = llm["backend"].get<std::string>();
+    if (backend != "builtin" && backend != "ollama" && backend != "openai")
+      return tl::unexpected(path->string() + ": llm.backend '" + backend + "' is not builtin, ollama or openai");
+    llm.erase("backend");
+  }
+  if (!llm.empty()) {
+    auto s = llm_settings_from_json(llm, "llm");
+    if (!s) return tl::unexpected(path->string() + ": " + s.error());
+    o.config_settings = std::move(*s);
+  }
+  // The backend: --llm, else the config's "backend", else the kind of its first endpoint.
+  if (!o.llm_given) {
+    if (!backend.empty()) o.llm = backend;
+    else if (o.config_settings && !o.config_settings->endpoints.empty()) o.llm = o.config_settings->endpoints.front().kind;
+  }
+  return {};
 }
 
 void add_kb_options(CLI::App* cmd, kb_cli& o) {
@@ -67,6 +117,13 @@ void add_kb_options(CLI::App* cmd, kb_cli& o) {
 llm_settings to_llm_settings(const llm_cli& o) {
   llm_settings s;
   if (o.llm == "builtin") return s;
+  // The config's endpoints of the chosen kind (a pool), unless the command line names an endpoint.
+  if (o.config_settings && !o.endpoint_given) {
+    s = *o.config_settings;
+    std::erase_if(s.endpoints, [&](const llm_endpoint& e) { return e.kind != o.llm; });
+    if (!s.endpoints.empty()) return s;
+    s.endpoints.clear();
+  }
   llm_endpoint e;
   e.kind = o.llm;
   e.base_url = o.llm == "ollama" ? o.ollama_url : o.openai_url;
@@ -216,7 +273,9 @@ void add_eval_options(CLI::App* cmd, eval_cli& o) {
   add_kb_options(cmd, o.kb);
 }
 
-int run_eval(const eval_cli& o) {
+int run_eval(const eval_cli& options) {
+  eval_cli o = options;
+  if (auto c = load_llm_config(o.llm); !c) return fail_line(c.error());
   const fs::path dir = o.dataset;
   auto text = read_text_file(dir / "dataset.json");
   if (!text) return fail_line(text.error());

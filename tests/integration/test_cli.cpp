@@ -14,6 +14,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fake_ollama.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -176,4 +178,47 @@ TEST(Cli, AnalyzeJsonHasTheContractKeys) {
   EXPECT_TRUE(j["flags"]["conductor_like"].get<bool>());
   EXPECT_NEAR(j["parameters"]["fresnel_coefficient"].get<double>(), 1.0, 0.12);
   EXPECT_TRUE(j["parameters"]["relative_permittivity"].is_null());
+}
+
+TEST(Cli, LlmBackendAndEndpointsFromTheConfigFile) {
+  // The backend and its endpoints come from a config file (--llm-config or $LLMATERIAL_CONFIG);
+  // --llm on the command line overrides the backend; a bad file is one clear line.
+  llmaterial::test::fake_ollama fake;
+  fake.set_models({"qwen3:8b"});
+  const nlohmann::json answer = {{"material", "aluminium"}, {"category", "metal"}, {"confidence", 0.9},
+                                 {"candidates", {{{"material", "aluminium"}, {"category", "metal"}, {"score", 0.9}}}},
+                                 {"reasoning", {"1. Γ_f ≈ 1: a conductor."}}, {"cited_chunk_ids", nlohmann::json::array()}};
+  fake.set_default_chat(llmaterial::test::fake_ollama::answer(answer.dump()));
+  const fs::path d = workdir() / "llmconfig";
+  ASSERT_EQ(run_cli("simulate --preset calibration --out " + d.string()).exit_code, 0);
+  const std::string config = (d / "config.json").string();
+  write(config, nlohmann::json{{"llm", {{"backend", "ollama"},
+                                        {"endpoints", {{{"kind", "ollama"}, {"base_url", fake.base_url()}, {"model", "qwen3:8b"},
+                                                        {"connect_timeout_s", 2}, {"total_timeout_s", 20}}}}}}}
+                    .dump());
+  const std::string identify = "identify " + (d / "objects" / "calibration_sphere" / "capture.bin").string() + " --cfg " +
+                               (d / "radar.cfg").string() + " --background " + (d / "background.bin").string() +
+                               " --no-rag --json";
+  auto r = run_cli(identify + " --llm-config " + config);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out)["identification"];
+  EXPECT_EQ(j["backend"], "ollama");
+  EXPECT_EQ(j["model"], "qwen3:8b");
+  EXPECT_EQ(j["material"], "aluminium");
+  const auto chats = fake.requests_to("/api/chat").size();
+  EXPECT_GE(chats, 2u);  // reasoning pass + answer pass
+
+  // The same through $LLMATERIAL_CONFIG, with --llm builtin overriding the backend: no LLM call.
+  ::setenv("LLMATERIAL_CONFIG", config.c_str(), 1);
+  r = run_cli(identify + " --llm builtin");
+  ::unsetenv("LLMATERIAL_CONFIG");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["identification"]["backend"], "builtin");
+  EXPECT_EQ(fake.requests_to("/api/chat").size(), chats);
+
+  write(config, R"({"llm": {"backend": "ollama", "endpoints": [{"kind": "ollama", "base_url": "http://127.0.0.1:9", "modle": "x"}]}})");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "modle");
+  write(config, R"({"llm": {"backend": "gpt"}})");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "llm.backend 'gpt'");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + (d / "missing.json").string()), "missing.json");
 }

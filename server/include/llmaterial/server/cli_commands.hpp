@@ -1,6 +1,7 @@
 #pragma once
 /// The `simulate` and `demo` subcommands of the CLI (their option structs and runners), kept out
 /// of main.cpp so main stays a thin dispatcher.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,6 +38,12 @@ struct demo_cli {
 /// Options that choose the reasoner (identify, eval).
 struct llm_cli {
   std::string llm = "builtin";  ///< builtin | ollama | openai
+  /// --llm-config FILE, else $LLMATERIAL_CONFIG, else $XDG_CONFIG_HOME/llmaterial/config.json or
+  /// ~/.config/llmaterial/config.json when it exists (docs/configuration.md).
+  std::string config;
+  bool llm_given = false;       ///< --llm was on the command line (it overrides the config's backend)
+  bool endpoint_given = false;  ///< --ollama-url/--openai-url/--model/--api-key given: they define the endpoint
+  std::optional<llm_settings> config_settings;  ///< the config file's "llm" endpoints, when it has any
   std::string ollama_url = "http://127.0.0.1:11434";
   std::string openai_url = "http://127.0.0.1:8080";
   std::string model;            ///< default: deepseek-r1:14b (Ollama, as in the paper) / server default (OpenAI)
@@ -74,6 +81,11 @@ struct eval_cli {
 void add_llm_options(CLI::App* cmd, llm_cli& o);
 /// The endpoint settings `o` selects (empty endpoints for builtin).
 llm_settings to_llm_settings(const llm_cli& o);
+/// Reads the LLM config file (--llm-config, $LLMATERIAL_CONFIG, or the XDG default when present):
+/// {"llm": {"backend": "builtin|ollama|openai", "endpoints": [...], "max_retries_invalid",
+/// "unhealthy_for_s"}} in the shape of llm_settings_from_json. Sets o.llm from it unless --llm was
+/// given, and o.config_settings. Errors name the file and the key.
+tl::expected<void, std::string> load_llm_config(llm_cli& o);
 kb_options to_kb_options(const kb_cli& kb, const llm_cli& endpoints);
 void add_kb_options(CLI::App* cmd, kb_cli& o);
 /// `kb add|list|remove|search|reindex` under `parent`; returns the five subcommands in that order.
