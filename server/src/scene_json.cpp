@@ -639,7 +639,10 @@ dsp::scene calibration_scene(const dsp::scene& base, const write_options& o) {
   cal.objects.clear();
   dsp::scene_object sphere;
   sphere.name = "calibration_sphere";
-  sphere.shape = dsp::place_for_measurement({dsp::shape_kind::sphere, o.calibration_diameter_m / 2, 0, 0, 0}, o.calibration_range_m, 0.0);
+  dsp::geometry_hint ball;
+  ball.shape = dsp::shape_kind::sphere;
+  ball.radius_m = o.calibration_diameter_m / 2;
+  sphere.shape = dsp::place_for_measurement(ball, o.calibration_range_m, 0.0);
   sphere.mat = dsp::material::pec();
   cal.objects.push_back(sphere);
   cal.seed = base.seed + 2;

@@ -112,7 +112,9 @@ TEST_P(ThickDielectrics, MeetsAccuracyTargets) {
     // The 68 % interval must be an interval around the value.
     const json& iv = a.json.at("uncertainty").at("relative_permittivity");
     EXPECT_LE(iv.at(0).get<double>(), eps);
-    if (iv.at(1).is_number()) EXPECT_GE(iv.at(1).get<double>(), eps);
+    if (iv.at(1).is_number()) {
+      EXPECT_GE(iv.at(1).get<double>(), eps);
+    }
   }
 }
 

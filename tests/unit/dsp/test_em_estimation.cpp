@@ -76,7 +76,7 @@ TEST(EmEstimation, GeometryModeInvertsPermittivity) {
   calibration cal;
   cal.k_m2 = 2.0e9;
   cal.k_rel_uncertainty = 0.03;
-  geometry_hint g{shape_kind::cylinder, 0.04, 0.2, 0, 0};
+  geometry_hint g{shape_kind::cylinder, 0.04, 0.2, 0, 0, {}, {}};
   const double r = 0.9, eps = 6.0;
   const double g0 = (std::sqrt(eps) - 1) / (std::sqrt(eps) + 1);
   const double sigma = g0 * g0 * cylinder_pec(g, r, 0);
@@ -101,7 +101,7 @@ TEST(EmEstimation, PlateUsesAzimuthAsIncidence) {
   const auto cfg = paper_cfg();
   calibration cal;
   cal.k_m2 = 2.0e9;
-  geometry_hint g{shape_kind::plate, 0, 0.1, 0.15, 0};
+  geometry_hint g{shape_kind::plate, 0, 0.1, 0.15, 0, {}, {}};
   auto flat = [](const geometry_hint&, double r, double) { return pi * r * r; };
   const double eps = 4.0, psi = 20.0, r = 1.2;
   const double gam = std::abs(fresnel_half_space({eps, 0}, psi * pi / 180, polarization::tm));
@@ -118,7 +118,7 @@ TEST(EmEstimation, MetalIsConductorLikeWithNullPermittivity) {
   const auto cfg = paper_cfg();
   calibration cal;
   cal.k_m2 = 2.0e9;
-  geometry_hint g{shape_kind::cylinder, 0.035, 0.2, 0, 0};
+  geometry_hint g{shape_kind::cylinder, 0.035, 0.2, 0, 0, {}, {}};
   em_options opt;
   opt.geometry = g;
   opt.pec_model = cylinder_pec;
@@ -181,7 +181,11 @@ TEST(EmEstimation, RejectsBadInput) {
   EXPECT_FALSE(make_calibration(stats_for(1e5, 1.0), std::nan(""), cfg, "p"));
   EXPECT_FALSE(estimate_em(stats_for(std::nan(""), 1.0), nullptr, cfg, {}));
   em_options opt;
-  opt.geometry = geometry_hint{shape_kind::cylinder, -0.01, 0.1, 0, 0};
+  geometry_hint bad_hint;
+  bad_hint.shape = shape_kind::cylinder;
+  bad_hint.radius_m = -0.01;
+  bad_hint.height_m = 0.1;
+  opt.geometry = bad_hint;
   opt.pec_model = cylinder_pec;
   auto bad = estimate_em(stats_for(1e5, 1.0), nullptr, cfg, opt);
   ASSERT_FALSE(bad);

@@ -21,8 +21,8 @@ struct geometry_hint {
   // Optional, beyond the four shapes of conventions.md §4 (docs/physics.md §4): what a camera or a
   // person can add. The DSP does not use them (σ_PEC is the outer shape's either way); the
   // reasoners do — a hollow object is a thin-walled container, a solid one a bulk body.
-  std::optional<bool> hollow;              ///< JSON "hollow": true/false, or "solid": the opposite
-  std::optional<double> wall_thickness_m;  ///< implies hollow; (0, 0.05) m
+  std::optional<bool> hollow = std::nullopt;  ///< JSON "hollow": true/false, or "solid": the opposite
+  std::optional<double> wall_thickness_m = std::nullopt;  ///< implies hollow; (0, 0.05) m
 };
 
 const char* to_string(shape_kind s) noexcept;

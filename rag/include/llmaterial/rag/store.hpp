@@ -57,9 +57,9 @@ struct hit {
   std::optional<int> vector_rank;   ///< 1-based rank in the cosine list
   std::optional<double> bm25;       ///< raw FTS5 bm25() (lower = better, as SQLite reports)
   std::optional<double> cosine;
-  std::optional<int> fact_rank;          ///< 1-based rank in the fact-index list (search_facts)
-  std::optional<double> fact_distance;   ///< 0 = a stated material's Γ_f range contains the measurement
-  std::string fact_material;             ///< the material whose stated fact matched (fact list only)
+  std::optional<int> fact_rank = std::nullopt;         ///< 1-based rank in the fact-index list (search_facts)
+  std::optional<double> fact_distance = std::nullopt;  ///< 0 = a stated material's Γ_f range contains the measurement
+  std::string fact_material = {};                      ///< the material whose stated fact matched (fact list only)
 };
 
 /// What the fact index is searched for: a measured Fresnel coefficient Γ_f (normal-incidence
