@@ -140,8 +140,16 @@ int main(int argc, char** argv) {
 
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
+  } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::Success& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    // Bad command line: one line in the same shape as every other error, exit code 2.
+    std::cerr << "llmaterial: error: " << e.what() << " (see llmaterial --help)\n";
+    return 2;
   }
 
   try {

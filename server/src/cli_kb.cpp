@@ -163,8 +163,11 @@ std::vector<CLI::App*> add_kb_commands(CLI::App* kb, kb_command_cli& o) {
   auto* list = kb->add_subcommand("list", "list the documents");
   auto* remove = kb->add_subcommand("remove", "remove a document by id or name");
   remove->add_option("DOCUMENT", o.remove, "document id or name")->required();
-  auto* search = kb->add_subcommand("search", "hybrid (BM25 + vector) search");
+  auto* search = kb->add_subcommand("search", "hybrid (BM25 + vector, + fact index with --fresnel) search");
   search->add_option("QUERY", o.query, "search text")->required();
+  search->add_option("--fresnel", o.fresnel, "a measured Fresnel coefficient: also rank chunks whose stated facts predict it")
+      ->check(CLI::Range(0.0, 1.0));
+  search->add_option("--fresnel-sigma", o.fresnel_sigma, "its 1-sigma uncertainty")->capture_default_str()->check(CLI::Range(1e-4, 1.0));
   auto* reindex = kb->add_subcommand("reindex", "re-embed every chunk with the current embedder");
   for (auto* c : {add, list, remove, search, reindex}) {
     add_kb_options(c, o.kb);
@@ -240,17 +243,23 @@ int run_kb(const std::vector<CLI::App*>& cmds, const kb_command_cli& o) {
   if (*cmds[3]) {  // search
     rag::retrieval_options ro;
     ro.k = o.kb.top_k;
-    auto hits = rag::hybrid_search(kb->store, *kb->embedder, o.query, ro);
+    std::optional<rag::reflection_target> target;
+    if (o.fresnel >= 0) target = rag::reflection_target{o.fresnel, o.fresnel_sigma, o.fresnel_sigma};
+    auto hits = rag::hybrid_search(kb->store, *kb->embedder, o.query, target, ro);
     if (!hits) return fail_line(hits.error().message);
     json out = json::array();
     for (const auto& h : *hits) {
       if (o.json) {
         out.push_back({{"chunk_id", h.chunk.id}, {"document", h.chunk.document}, {"page", h.chunk.page_start},
                        {"score", h.score}, {"bm25_rank", h.bm25_rank ? json(*h.bm25_rank) : json(nullptr)},
-                       {"vector_rank", h.vector_rank ? json(*h.vector_rank) : json(nullptr)}, {"text", h.chunk.text}});
+                       {"vector_rank", h.vector_rank ? json(*h.vector_rank) : json(nullptr)},
+                       {"fact_rank", h.fact_rank ? json(*h.fact_rank) : json(nullptr)},
+                       {"fact_material", h.fact_rank ? json(h.fact_material) : json(nullptr)}, {"text", h.chunk.text}});
       } else {
         std::cout << "[chunk " << h.chunk.id << "] " << h.chunk.document << " p." << h.chunk.page_start << "  score "
-                  << std::setprecision(3) << h.score << "\n    " << shorten(h.chunk.text, 160) << "\n";
+                  << std::setprecision(3) << h.score;
+        if (h.fact_rank) std::cout << "  (fact #" << *h.fact_rank << ": " << h.fact_material << ")";
+        std::cout << "\n    " << shorten(h.chunk.text, 160) << "\n";
       }
     }
     if (o.json) std::cout << out.dump(2) << "\n";

@@ -111,6 +111,20 @@ pipeline_result<identify_result> identify_analysis(knowledge_base* kb, const jso
   out.json = analysis_json;
   out.json["identification"] = rag::to_json(out.id);
   out.json["identification"]["query"] = out.query;
+  // What reached the reasoner and from which list: the evidence trail behind the citations.
+  json retrieved = json::array();
+  for (const auto& h : out.hits) {
+    json r = {{"chunk_id", h.chunk.id}, {"document", h.chunk.document}, {"score", h.score}};
+    r["page"] = h.chunk.page_start;
+    if (h.bm25_rank) r["bm25_rank"] = *h.bm25_rank;
+    if (h.vector_rank) r["vector_rank"] = *h.vector_rank;
+    if (h.fact_rank) {
+      r["fact_rank"] = *h.fact_rank;
+      r["fact_material"] = h.fact_material;
+    }
+    retrieved.push_back(std::move(r));
+  }
+  out.json["identification"]["retrieved"] = std::move(retrieved);
   return out;
 }
 

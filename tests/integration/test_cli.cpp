@@ -222,3 +222,37 @@ TEST(Cli, LlmBackendAndEndpointsFromTheConfigFile) {
   expect_one_clear_line(run_cli(identify + " --llm-config " + config), "llm.backend 'gpt'");
   expect_one_clear_line(run_cli(identify + " --llm-config " + (d / "missing.json").string()), "missing.json");
 }
+
+TEST(Cli, KnowledgeBaseCommands) {
+  const fs::path d = workdir() / "kbcli";
+  fs::create_directories(d);
+  const std::string kb = " --kb " + (d / "kb.sqlite").string();
+  write(d / "zta.md", "# ZTA\n\nZirconia-toughened alumina has a relative permittivity of about 14.\n");
+  write(d / "garbage.bin", std::string("\x00\x01\x02\xff\xfe", 5));
+  // One bad file among good ones: reported (exit 2), the good one is stored all the same.
+  auto r = run_cli("kb add " + (d / "garbage.bin").string() + " " + (d / "zta.md").string() + kb);
+  EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("garbage.bin"), std::string::npos) << r.err;
+  r = run_cli("kb list --json" + kb);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto docs = nlohmann::json::parse(r.out);
+  bool has_zta = false;
+  for (const auto& doc : docs) has_zta |= doc["name"] == "zta.md";
+  EXPECT_TRUE(has_zta) << r.out;
+  // Adding it again is a no-op.
+  r = run_cli("kb add " + (d / "zta.md").string() + kb);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  // Search with a measured Fresnel coefficient: the upload is the fact index's first match (ε 14 → Γ 0.578).
+  r = run_cli("kb search 'strong reflection ceramic' --fresnel 0.578 --fresnel-sigma 0.02 --json" + kb);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  bool first_fact = false;
+  for (const auto& h : nlohmann::json::parse(r.out))
+    first_fact |= h["document"] == "zta.md" && h["fact_rank"] == 1;
+  EXPECT_TRUE(first_fact) << r.out;
+  expect_one_clear_line(run_cli("kb search x --fresnel 1.5" + kb), "fresnel");
+  r = run_cli("kb remove zta.md" + kb);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  r = run_cli("kb search 'zirconia toughened alumina' --json" + kb);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("zta.md"), std::string::npos) << r.out;
+}

@@ -166,6 +166,12 @@ TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
   bool cites_upload = false;
   for (const auto& c : id["citations"]) cites_upload |= c["document"] == "zirconia.md";
   EXPECT_TRUE(cites_upload) << id["citations"].dump(2);
+  // The JSON shows what was retrieved and through which list: the upload came by the fact index.
+  bool upload_by_facts = false;
+  for (const auto& r : id["retrieved"])
+    if (r["document"] == "zirconia.md") upload_by_facts = r.contains("fact_rank") && r["fact_material"].get<std::string>().find("irconia") != std::string::npos;
+  EXPECT_TRUE(upload_by_facts) << id["retrieved"].dump(2);
+  EXPECT_EQ(id["retrieved"].size(), 6u);
 }
 
 TEST(Identify, UnreachableLlmFallsBackToBuiltin) {

@@ -67,6 +67,8 @@ struct kb_command_cli {
   std::vector<std::string> files;
   std::string remove;           ///< id or name
   std::string query;
+  double fresnel = -1;          ///< kb search --fresnel: also rank by the fact index (Γ_f, σ below)
+  double fresnel_sigma = 0.03;
   bool json = false;
 };
 
