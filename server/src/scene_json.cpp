@@ -862,12 +862,14 @@ json scene_to_json(const scene_spec& s) {
           {"clutter", clutter}};
 }
 
-// The geometry hint a dataset ships for an object: its shape, and "hollow": true for thin-walled
-// containers — what a camera (or the person placing the object) knows, never the wall's thickness
-// or material. Solid bodies get no solid/hollow key: a box seen from outside may be either.
+// The geometry hint a dataset ships for an object: its shape, and whether it is hollow (a
+// thin-walled container) or solid — what the person placing the object, or a camera, knows; never
+// the wall's thickness or material. Conductors get neither (a metal body reflects from its surface
+// either way).
 json hint_json(const dsp::scene_object& o) {
   json g = geometry_to_json(o.shape.shape);
   if (o.mat.model == dsp::material_model::layered) g["hollow"] = true;
+  if (o.mat.model == dsp::material_model::half_space) g["hollow"] = false;
   return g;
 }
 

@@ -112,6 +112,36 @@ TEST(Identify, PaperPresetAblationWithBuiltinReasoner) {
   std::cout << "[ablation] with RAG " << with_rag << "/7, without RAG " << without_rag << "/7\n";
 }
 
+TEST(Identify, ThickPresetWithBuiltinReasoner) {
+  // Solid bodies (half-spaces), hints saying so: the measured ε_r is within 11 % (test_pipeline),
+  // and the knowledge base names 6 of 8 by category. The two misses are overlaps, not bugs: the
+  // glass block reads ε 5.6 (true 6.31), nearest the porcelain of the documents (nominal 6); PMMA
+  // (2.61) and chipboard (2.58) are the same to the radar.
+  const auto dir = fresh_dir("thick");
+  auto spec = preset_scene("thick");
+  ASSERT_TRUE(spec);
+  std::map<std::string, json> truth;
+  auto reqs = prepare(*spec, dir, &truth);
+  ASSERT_EQ(reqs.size(), 8u);
+  kb_options ko;
+  ko.db = dir / "kb.sqlite";
+  auto kb = open_knowledge_base(ko);
+  ASSERT_TRUE(kb) << kb.error().message;
+  int correct = 0;
+  std::string misses;
+  for (auto& [name, req] : reqs) {
+    ASSERT_TRUE(req.geometry && req.geometry->hollow && !*req.geometry->hollow) << name << ": the dataset says it is solid";
+    req.rag = true;
+    auto r = identify_with(&*kb, req);
+    ASSERT_TRUE(r) << r.error().message;
+    const json& id = r->json.at("identification");
+    if (id.at("category") == truth[name].at("category")) ++correct;
+    else misses += name + " -> " + id.at("material").get<std::string>() + " (" + id.at("category").get<std::string>() + "); ";
+  }
+  EXPECT_GE(correct, 6) << misses;
+  std::cout << "[thick] with RAG " << correct << "/8; misses: " << misses << "\n";
+}
+
 TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
   // A solid block of a material the shipped documents do not describe (ε ≈ 25). A block, not a
   // cylinder: a cup-sized cylinder reading ε 25 is equally explained by a resonant glass wall
