@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <string>
 
 #include "llmaterial/rag/reasoner.hpp"
@@ -87,10 +88,18 @@ std::string build_query(const measurement& m) {
   std::string shape = m.shape.value_or("");
   if (shape.empty() && m.geometry.is_object() && m.geometry.contains("shape") && m.geometry["shape"].is_string())
     shape = m.geometry["shape"].get<std::string>();
+  // The hint's optional hollow/solid key (docs/physics.md §4) says container or body outright.
+  std::optional<bool> hollow;
+  if (m.geometry.is_object()) {
+    if (m.geometry.contains("hollow") && m.geometry["hollow"].is_boolean()) hollow = m.geometry["hollow"].get<bool>();
+    if (m.geometry.contains("solid") && m.geometry["solid"].is_boolean()) hollow = !m.geometry["solid"].get<bool>();
+    if (m.geometry.contains("wall_thickness_m")) hollow = true;
+  }
   if (shape == "cylinder") {
     const double d = 200 * num(m.geometry, "radius_m"), h = 100 * num(m.geometry, "height_m");
     std::string s = "cylinder " + fmt(d, 1) + " cm diameter, " + fmt(h, 1) + " cm tall";
-    if (d > 0 && d <= 15 && h <= 40) s += ", cup or bottle size";
+    if (hollow) s += *hollow ? ", hollow container, thin wall" : ", solid body";
+    else if (d > 0 && d <= 15 && h <= 40) s += ", cup or bottle size";
     add(s);
   } else if (shape == "box") {
     add("box " + fmt(100 * num(m.geometry, "width_m"), 1) + " x " + fmt(100 * num(m.geometry, "height_m"), 1) + " x " +

@@ -221,3 +221,16 @@ TEST(ReflectionTarget, FromTheMeasurement) {
   EXPECT_EQ(t->value, 1.0);
   EXPECT_FALSE(reflection_target_of(measurement{}));
 }
+
+TEST(BuildQuery, HollowOrSolidFromTheHint) {
+  measurement m = dielectric(6.0, 5.0, 7.2);
+  m.shape = "cylinder";
+  m.geometry = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}};
+  EXPECT_TRUE(has(build_query(m), "cup or bottle size"));
+  m.geometry["hollow"] = true;
+  EXPECT_TRUE(has(build_query(m), "hollow container"));
+  m.geometry["hollow"] = false;
+  const std::string q = build_query(m);
+  EXPECT_TRUE(has(q, "solid body"));
+  EXPECT_FALSE(has(q, "container"));
+}
