@@ -257,13 +257,23 @@ result<em_result> estimate_em(const target_stats& t, const calibration* cal, con
     fl.normalization = normalization_mode::geometry;
     if (!opt.pec_model) return fail(error_kind::internal, "geometry normalisation needs a σ_PEC model");
     if (have_k) {
-      const double pec = opt.pec_model(*geometry, t.range_m, t.angle_deg);
+      pec_estimate est;
+      if (opt.pec_estimator) {
+        est = opt.pec_estimator(*geometry, t.range_m, t.angle_deg);
+      } else {
+        est.sigma_m2 = opt.pec_model(*geometry, t.range_m, t.angle_deg);
+      }
+      const double pec = est.sigma_m2;
       if (!(pec > 0.0) || !std::isfinite(pec)) {
         return fail(error_kind::internal, "σ_PEC model returned " + num(pec) + " for the hinted geometry");
       }
       out.sigma_pec_m2 = pec;
       gamma2 = *out.rcs_m2 / pec;
-      u_gamma2 = quad(u_sigma, opt.geometry_model_rel);
+      // A flat face's σ_PEC depends on its lateral position at the millimetre level: the spread
+      // over the positions its measured azimuth allows is part of the normalisation's uncertainty.
+      const double u_place = std::isfinite(est.placement_rel) ? std::max(0.0, est.placement_rel) : 0.0;
+      u_gamma2 = std::sqrt(u_sigma * u_sigma + opt.geometry_model_rel * opt.geometry_model_rel + u_place * u_place);
+      if (!est.note.empty()) out.notes.push_back(est.note);
     }
   } else {
     fl.normalization = normalization_mode::prca;

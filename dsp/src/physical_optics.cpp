@@ -491,4 +491,112 @@ double effective_rcs_m2(const body& b, const material& mat, double wavelength_m,
   return range * range * range * range * sum / static_cast<double>(channels.size());
 }
 
+namespace {
+
+// Beamformed (Bartlett) azimuth of per-channel IF values y at virtual positions x, searched around
+// `guess_deg`: the grid maximum at 0.01° refined by a parabola.
+double bartlett_azimuth_deg(std::span<const cdouble> y, std::span<const double> x, double wavelength_m,
+                            double guess_deg) {
+  const double k = 2 * pi / wavelength_m;
+  auto power = [&](double th_deg) {
+    const double u = k * std::sin(th_deg * deg);
+    cdouble s = 0;
+    for (std::size_t i = 0; i < y.size(); ++i) s += std::polar(1.0, u * x[i]) * y[i];
+    return std::norm(s);
+  };
+  const double step = 0.01;
+  double best = -1, best_th = guess_deg;
+  for (double th = guess_deg - 3.0; th <= guess_deg + 3.0 + 1e-9; th += step) {
+    const double p = power(th);
+    if (p > best) best = p, best_th = th;
+  }
+  const double pm = power(best_th - step), pp = power(best_th + step);
+  const double den = pm - 2 * best + pp;
+  return den < 0 ? best_th + 0.5 * step * (pm - pp) / den : best_th;
+}
+
+}  // namespace
+
+flat_face_pec flat_face_pec_from_azimuth(const geometry_hint& hint, double front_range, double azimuth_deg,
+                                         const radar_config& cfg, double window_m) {
+  flat_face_pec out;
+  const double lambda = cfg.derived.wavelength_m;
+  const body b0 = place_for_measurement(hint, front_range, azimuth_deg);
+  const auto channels = array_channels(cfg);
+  const auto az = cfg.azimuth_channels();
+  if (channels.empty() || az.empty() || !(lambda > 0)) {
+    out.sigma_pec_m2 = out.sigma_min_m2 = out.sigma_max_m2 = out.naive_sigma_pec_m2 = effective_rcs_m2(b0, material::pec(), lambda);
+    return out;
+  }
+  // A lateral shift s of the body is the opposite shift of every element: tessellate once.
+  const auto facets = tessellate(b0, lambda / 4);
+  std::vector<double> az_x;
+  double phase_centre_x = 0;
+  for (int v : az) {
+    az_x.push_back(cfg.channels.at(static_cast<std::size_t>(v)).x_m);
+    phase_centre_x += 0.5 * az_x.back() / static_cast<double>(az.size());  // mean TX/RX midpoint
+  }
+  struct sample {
+    double s, sigma, theta;
+  };
+  auto evaluate = [&](double s) {
+    std::vector<cdouble> e(channels.size());
+    double sum = 0;
+    for (std::size_t c = 0; c < channels.size(); ++c) {
+      const vec3 rx = {channels[c].rx_m[0] - s, channels[c].rx_m[1], channels[c].rx_m[2]};
+      for (const auto& t : channels[c].tx_m)
+        e[c] += scattered_field(facets, material::pec(), {t[0] - s, t[1], t[2]}, rx, lambda);
+      e[c] /= static_cast<double>(std::max<std::size_t>(1, channels[c].tx_m.size()));
+      sum += std::norm(e[c]);
+    }
+    body b = b0;
+    b.centre_m[0] += s;
+    const double r = front_range_m(b);
+    std::vector<cdouble> y;
+    for (int v : az) y.push_back(std::conj(e.at(static_cast<std::size_t>(v))));  // IF convention e^{+j2πfτ}
+    return sample{s, r * r * r * r * sum / static_cast<double>(channels.size()),
+                  bartlett_azimuth_deg(y, az_x, lambda, azimuth_deg)};
+  };
+  const double w = window_m > 0 ? window_m : std::clamp(front_range * std::tan(1.0 * deg), 0.010, 0.025);
+  out.window_m = w;
+  const double step = 0.001;
+  const int n = static_cast<int>(std::ceil(w / step));
+  std::vector<sample> grid;
+  for (int i = -n; i <= n; ++i) grid.push_back(evaluate(i * step));
+  const sample& mid = grid[static_cast<std::size_t>(n)];
+  out.naive_sigma_pec_m2 = mid.sigma;
+  // Azimuth-consistent offsets: crossings of θ_pred(s) − θ_measured between grid points.
+  struct candidate {
+    double s, sigma;
+  };
+  std::vector<candidate> cands;
+  for (std::size_t i = 0; i + 1 < grid.size(); ++i) {
+    const double f0 = grid[i].theta - azimuth_deg, f1 = grid[i + 1].theta - azimuth_deg;
+    if (f0 == 0 || (f0 < 0) != (f1 < 0)) {
+      const double a = f0 == 0 ? 0.0 : f0 / (f0 - f1);
+      cands.push_back({grid[i].s + a * (grid[i + 1].s - grid[i].s),
+                       std::exp((1 - a) * std::log(grid[i].sigma) + a * std::log(grid[i + 1].sigma))});
+    }
+  }
+  out.candidates = static_cast<int>(cands.size());
+  if (cands.empty()) {
+    // The model does not reproduce the azimuth anywhere in the window (not a face toward −y?):
+    // keep the azimuth-ray placement, and the whole window's spread.
+    out.sigma_pec_m2 = mid.sigma;
+    out.sigma_min_m2 = out.sigma_max_m2 = mid.sigma;
+    for (const auto& g : grid) out.sigma_min_m2 = std::min(out.sigma_min_m2, g.sigma), out.sigma_max_m2 = std::max(out.sigma_max_m2, g.sigma);
+    return out;
+  }
+  // The azimuth is measured from the array's phase centre, not the origin: the face's centre
+  // lies near the ray drawn from there, i.e. at offset ≈ +phase_centre_x from the origin's ray.
+  const candidate* best = &cands.front();
+  for (const auto& c : cands)
+    if (std::fabs(c.s - phase_centre_x) < std::fabs(best->s - phase_centre_x)) best = &c;
+  out.sigma_pec_m2 = best->sigma;
+  out.offset_m = best->s;
+  out.sigma_min_m2 = out.sigma_max_m2 = best->sigma;
+  for (const auto& c : cands) out.sigma_min_m2 = std::min(out.sigma_min_m2, c.sigma), out.sigma_max_m2 = std::max(out.sigma_max_m2, c.sigma);
+  return out;
+}
+
 }  // namespace llmaterial::dsp

@@ -251,6 +251,39 @@ dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg) {
   };
 }
 
+// Flat faces (plates, box fronts) are placed where the physical-optics model predicts their measured
+// azimuth, and the σ_PEC spread over every such position is the placement uncertainty
+// (docs/physics.md §7); curved bodies are insensitive to millimetres and keep the plain model.
+dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& cfg) {
+  return [cfg, plain = physical_optics_pec_model(cfg)](const dsp::geometry_hint& g, double front_range_m,
+                                                       double angle_deg) {
+    dsp::pec_estimate est;
+    if (g.shape != dsp::shape_kind::plate && g.shape != dsp::shape_kind::box) {
+      est.sigma_m2 = plain(g, front_range_m, angle_deg);
+      return est;
+    }
+    const dsp::flat_face_pec f = dsp::flat_face_pec_from_azimuth(g, front_range_m, angle_deg, cfg);
+    est.sigma_m2 = f.sigma_pec_m2;
+    // 1-σ reaches every azimuth-consistent position: the azimuth cannot tell them apart.
+    est.placement_rel = std::max(std::log(f.sigma_max_m2 / f.sigma_pec_m2), std::log(f.sigma_pec_m2 / f.sigma_min_m2));
+    if (est.placement_rel > 0.05 || f.candidates == 0) {
+      std::ostringstream os;
+      os.precision(3);
+      if (f.candidates == 0) {
+        os << "flat face: no lateral position within ±" << 1e3 * f.window_m
+           << " mm reproduces the measured azimuth (turned or raised face?); σ_PEC is uncertain by "
+           << 10.0 * std::log10(f.sigma_max_m2 / f.sigma_min_m2) << " dB and the Γ_f interval is widened";
+      } else {
+        os << "flat face in its near field: the measured azimuth fits " << f.candidates
+           << " lateral positions within ±" << 1e3 * f.window_m << " mm whose σ_PEC spans "
+           << 10.0 * std::log10(f.sigma_max_m2 / f.sigma_min_m2) << " dB; the Γ_f interval is widened accordingly";
+      }
+      est.note = os.str();
+    }
+    return est;
+  };
+}
+
 pipeline_result<dsp::calibration> load_calibration(const fs::path& path) {
   auto text = read_text_file(path);
   if (!text) return io_error(text.error());
@@ -306,6 +339,7 @@ pipeline_result<analysis> analyze(const analyze_request& req) {
   dsp::em_options em_opt;
   em_opt.geometry = req.geometry;
   em_opt.pec_model = physical_optics_pec_model(*cfg);
+  em_opt.pec_estimator = physical_optics_pec_estimator(*cfg);
   if (req.reference) {
     auto ref = measure_capture(*req.reference, req, *cfg, m->background, true);
     if (!ref) return tl::unexpected(pipeline_error{ref.error().kind, "reference: " + ref.error().message});

@@ -125,6 +125,73 @@ INSTANTIATE_TEST_SUITE_P(Layouts, ThickDielectrics,
                                            layout_case{"delaned_ifirst", dsp::lane_layout::delaned, dsp::iq_order::i_first}),
                          [](const auto& info) { return std::string(info.param.name); });
 
+// Flat plates facing the radar on boresight (the colleague's bug report): in its near field a
+// plate's measured azimuth swings by up to ±0.9° with range (the array's pairs see different
+// Fresnel-zone edges), and placing the plate on that azimuth moved it 5 mm sideways, where the
+// array-averaged σ_PEC is 1.4 dB lower: Γ_f 0.675 [0.636, 0.717] for a true 0.578 (ε 26.6 for 14).
+// The bar: the truth inside the 68 % Γ_f interval for every case, ε within 15 % for the reported
+// ones where the model's azimuth places the plate unambiguously right (docs/physics.md §7).
+struct plate_case {
+  const char* name;
+  double width_m, height_m, range_m, eps;
+  bool eps_within_15_percent;
+};
+
+class BoresightPlates : public ::testing::TestWithParam<plate_case> {};
+
+TEST_P(BoresightPlates, TruthInsideTheIntervalAndEpsAccurate) {
+  const plate_case& pc = GetParam();
+  const fs::path dir = fresh_dir(std::string("plate-") + pc.name);
+  json scene = {{"name", pc.name}, {"frames", 8}, {"seed", 11}, {"noise_std_counts", 2.0},
+                {"objects", json::array({{{"name", pc.name}, {"material", {{"eps", {pc.eps, -0.01}}}},
+                                          {"category", "ceramic"},
+                                          {"shape", {{"shape", "plate"}, {"width_m", pc.width_m}, {"height_m", pc.height_m}}},
+                                          {"range_m", pc.range_m}, {"angle_deg", 0}}})}};
+  auto spec = scene_from_json(scene);
+  ASSERT_TRUE(spec) << spec.error();
+  auto ds = write_dataset(*spec, dir);
+  ASSERT_TRUE(ds) << ds.error();
+  capture_request cal_req;
+  cal_req.capture = dir / "calibration" / "sphere.bin";
+  cal_req.cfg = dir / "radar.cfg";
+  cal_req.background = dir / "background.bin";
+  auto cal = calibrate(cal_req, 0.063);
+  ASSERT_TRUE(cal) << cal.error().message;
+  ASSERT_TRUE(save_calibration(*cal, dir / "cal.json"));
+  analyze_request req;
+  static_cast<capture_request&>(req) = cal_req;
+  req.capture = dir / "capture.bin";
+  req.calibration = dir / "cal.json";
+  auto g = geometry_from_text_or_file((dir / "geometry.json").string());
+  ASSERT_TRUE(g) << g.error();
+  req.geometry = *g;
+  auto a = analyze(req);
+  ASSERT_TRUE(a) << a.error().message;
+  const json truth = json::parse(std::ifstream(dir / "truth.json"));
+  const json& p = a->json.at("parameters");
+  const double gamma_true = truth.at("fresnel_coefficient").get<double>();
+  const json& iv = a->json.at("uncertainty").at("fresnel_coefficient");
+  EXPECT_LE(iv.at(0).get<double>(), gamma_true) << a->json.dump(2);
+  EXPECT_GE(iv.at(1).get<double>(), gamma_true) << a->json.dump(2);
+  if (pc.eps_within_15_percent) {
+    ASSERT_TRUE(p.at("relative_permittivity").is_number());
+    const double eps_true = truth.at("apparent_permittivity").get<double>();
+    EXPECT_NEAR(p.at("relative_permittivity").get<double>() / eps_true, 1.0, 0.15);
+    const double pec_db = 10 * std::log10(a->json.at("capture").at("sigma_pec_m2").get<double>() /
+                                          truth.at("sigma_pec_m2").get<double>());
+    EXPECT_LT(std::fabs(pec_db), 0.5) << "σ_PEC off by " << pec_db << " dB";
+  }
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(BugReport, BoresightPlates,
+                         ::testing::Values(plate_case{"p14a_15x10_0m90", 0.15, 0.10, 0.90, 14.0, true},
+                                           plate_case{"p4_15x10_0m90", 0.15, 0.10, 0.90, 4.1, true},
+                                           plate_case{"p14b_10x10_1m00", 0.10, 0.10, 1.00, 14.0, true},
+                                           plate_case{"p14c_15x10_0m70", 0.15, 0.10, 0.70, 14.0, true},
+                                           plate_case{"p14_15x10_1m10", 0.15, 0.10, 1.10, 14.0, false}),
+                         [](const auto& info) { return std::string(info.param.name); });
+
 TEST(PaperPreset, MetalsAreConductorLikeAndGeometryHolds) {
   const auto run = run_preset("paper", {"raw_qfirst", dsp::lane_layout::raw, dsp::iq_order::q_first});
   ASSERT_EQ(run.results.size(), 7u);

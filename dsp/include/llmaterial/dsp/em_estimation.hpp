@@ -77,10 +77,21 @@ struct reference_measurement {
 /// physical-optics model averaged over the radar's virtual channels).
 using sigma_pec_model = std::function<double(const geometry_hint&, double front_range_m, double angle_deg)>;
 
+/// σ_PEC with the relative (1-σ, natural-log) uncertainty of the body's placement and a note, for
+/// bodies whose σ_PEC depends on where exactly they stand (flat faces in their near field,
+/// docs/physics.md §7). Optional: when absent the geometry mode uses `sigma_pec_model`.
+struct pec_estimate {
+  double sigma_m2 = 0;
+  double placement_rel = 0;
+  std::string note;  ///< empty: nothing to say
+};
+using sigma_pec_estimator = std::function<pec_estimate(const geometry_hint&, double front_range_m, double angle_deg)>;
+
 struct em_options {
   std::optional<geometry_hint> geometry;            ///< selects `geometry` mode when set
   std::optional<reference_measurement> reference;   ///< selects `reference` mode when set
   sigma_pec_model pec_model;                        ///< required for `geometry` mode
+  sigma_pec_estimator pec_estimator;                ///< preferred over pec_model in `geometry` mode when set
   polarization pol = polarization::tm;              ///< paper eq. 8 is the TM form
   double conductor_gamma = 0.85;   ///< Γ_f at or above this is conductor-like (ρ ≥ 0.72; water is 0.69)
   double low_snr_db = 15.0;

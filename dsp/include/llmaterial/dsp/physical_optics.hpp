@@ -171,4 +171,27 @@ std::vector<channel_elements> array_channels(const radar_config& cfg);
 double effective_rcs_m2(const body& b, const material& mat, double wavelength_m,
                         std::span<const channel_elements> channels);
 
+/// σ_PEC of a flat face (plate, or box front face) facing −y, placed by its measured azimuth.
+///
+/// In its near field a flat face's apparent azimuth is not the direction of its centre: the
+/// array's bistatic pairs see different Fresnel-zone edges, and the beamformed direction swings
+/// by up to ±0.9° with a lateral shift of a few millimetres (15 × 10 cm plate at 0.5–1.2 m), while
+/// the array-averaged σ_PEC changes by up to 8 %/mm. The face is therefore placed where the same
+/// physical-optics model *predicts* the measured azimuth: lateral offsets within ±`window_m` of
+/// the azimuth ray whose predicted (Bartlett, centre-wavelength) azimuth crosses `azimuth_deg`.
+/// Several offsets fit when the predicted azimuth oscillates; the one nearest the azimuth ray
+/// drawn from the array's phase centre is used and the spread of σ_PEC over all of them is
+/// returned, so that the caller can widen its interval (docs/physics.md §7).
+struct flat_face_pec {
+  double sigma_pec_m2 = 0;   ///< at the chosen lateral position
+  double sigma_min_m2 = 0;   ///< smallest σ_PEC over the azimuth-consistent positions
+  double sigma_max_m2 = 0;   ///< largest
+  double offset_m = 0;       ///< chosen centre offset along +x from the azimuth ray through the origin
+  double naive_sigma_pec_m2 = 0;  ///< σ_PEC with the centre on the azimuth ray through the origin
+  int candidates = 0;        ///< azimuth-consistent positions found (0: none, the best match is used)
+  double window_m = 0;       ///< half-width of the searched lateral window
+};
+flat_face_pec flat_face_pec_from_azimuth(const geometry_hint& hint, double front_range_m, double azimuth_deg,
+                                         const radar_config& cfg, double window_m = 0.0);
+
 }  // namespace llmaterial::dsp

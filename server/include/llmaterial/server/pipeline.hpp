@@ -77,6 +77,8 @@ pipeline_result<dsp::radar_config> load_config(const std::filesystem::path& path
 /// σ_PEC of a hinted shape by the physical-optics model, averaged over the virtual channels of
 /// `cfg` exactly as the radar measures (the `geometry` normalisation).
 dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg);
+/// The same for flat faces placed by their measured azimuth, with the placement uncertainty (physics.md §7).
+dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& cfg);
 
 /// conventions.md `analyze`.
 pipeline_result<analysis> analyze(const analyze_request& request);
