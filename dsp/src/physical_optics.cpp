@@ -578,6 +578,12 @@ flat_face_pec flat_face_pec_from_azimuth(const geometry_hint& hint, double front
                        std::exp((1 - a) * std::log(grid[i].sigma) + a * std::log(grid[i + 1].sigma))});
     }
   }
+  // Grid offsets within the model's azimuth tolerance count too: where the predicted azimuth
+  // only grazes the measured one (a flat stretch, or a small Capon/Bartlett or band-average
+  // difference) there is no crossing, but the position is just as consistent.
+  constexpr double azimuth_tolerance_deg = 0.05;
+  for (const auto& g : grid)
+    if (std::fabs(g.theta - azimuth_deg) <= azimuth_tolerance_deg) cands.push_back({g.s, g.sigma});
   out.candidates = static_cast<int>(cands.size());
   if (cands.empty()) {
     // The model does not reproduce the azimuth anywhere in the window (not a face toward −y?):

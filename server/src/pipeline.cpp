@@ -1,5 +1,6 @@
 #include "llmaterial/server/pipeline.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -263,9 +264,12 @@ dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& 
       return est;
     }
     const dsp::flat_face_pec f = dsp::flat_face_pec_from_azimuth(g, front_range_m, angle_deg, cfg);
-    est.sigma_m2 = f.sigma_pec_m2;
-    // 1-σ reaches every azimuth-consistent position: the azimuth cannot tell them apart.
-    est.placement_rel = std::max(std::log(f.sigma_max_m2 / f.sigma_pec_m2), std::log(f.sigma_pec_m2 / f.sigma_min_m2));
+    // The value stays on the azimuth ray (the documented placement): which of the azimuth-consistent
+    // positions is the real one the peak azimuth cannot tell (several fit, 8–16 mm apart), so the
+    // 1-σ interval reaches the σ_PEC of every one of them instead (docs/physics.md §7).
+    est.sigma_m2 = f.naive_sigma_pec_m2;
+    est.placement_rel = std::max({0.0, std::log(f.sigma_max_m2 / f.naive_sigma_pec_m2),
+                                  std::log(f.naive_sigma_pec_m2 / f.sigma_min_m2)});
     if (est.placement_rel > 0.05 || f.candidates == 0) {
       std::ostringstream os;
       os.precision(3);
@@ -276,7 +280,9 @@ dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& 
       } else {
         os << "flat face in its near field: the measured azimuth fits " << f.candidates
            << " lateral positions within ±" << 1e3 * f.window_m << " mm whose σ_PEC spans "
-           << 10.0 * std::log10(f.sigma_max_m2 / f.sigma_min_m2) << " dB; the Γ_f interval is widened accordingly";
+           << 10.0 * std::log10(f.sigma_max_m2 / f.sigma_min_m2) << " dB (σ_PEC on the azimuth ray is "
+           << 10.0 * std::log10(f.naive_sigma_pec_m2 / f.sigma_pec_m2)
+           << " dB from the position nearest the array's phase-centre ray); the Γ_f interval is widened to cover them";
       }
       est.note = os.str();
     }

@@ -179,9 +179,10 @@ double effective_rcs_m2(const body& b, const material& mat, double wavelength_m,
 /// the array-averaged σ_PEC changes by up to 8 %/mm. The face is therefore placed where the same
 /// physical-optics model *predicts* the measured azimuth: lateral offsets within ±`window_m` of
 /// the azimuth ray whose predicted (Bartlett, centre-wavelength) azimuth crosses `azimuth_deg`.
-/// Several offsets fit when the predicted azimuth oscillates; the one nearest the azimuth ray
-/// drawn from the array's phase centre is used and the spread of σ_PEC over all of them is
-/// returned, so that the caller can widen its interval (docs/physics.md §7).
+/// Several offsets fit when the predicted azimuth oscillates (8–16 mm apart, σ_PEC up to ~2 dB
+/// apart); `sigma_pec_m2` is the one nearest the azimuth ray drawn from the array's phase centre,
+/// `naive_sigma_pec_m2` the azimuth ray through the origin, and min/max span all of them, so that
+/// the caller can widen its interval (docs/physics.md §7). Grid offsets within 0.05° count too.
 struct flat_face_pec {
   double sigma_pec_m2 = 0;   ///< at the chosen lateral position
   double sigma_min_m2 = 0;   ///< smallest σ_PEC over the azimuth-consistent positions
