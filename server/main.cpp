@@ -17,12 +17,7 @@ using namespace llmaterial::server;
 namespace {
 
 // Exit codes: 0 ok, 1 internal error, 2 bad input (usage, files, cfg, capture), 3 nothing to measure.
-int report(const pipeline_error& e) {
-  std::cerr << "llmaterial: error: " << e.message << "\n";
-  if (e.kind == "internal") return 1;
-  if (e.kind == "no_target") return 3;
-  return 2;
-}
+int report(const pipeline_error& e) { return fail_with(e); }
 
 struct capture_cli {
   std::string capture, cfg, background, layout = "", iq = "";
@@ -140,16 +135,11 @@ int main(int argc, char** argv) {
 
   try {
     app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::Success& e) {
+  } catch (const CLI::Success& e) {  // --help, --help-all, --version
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     // Bad command line: one line in the same shape as every other error, exit code 2.
-    std::cerr << "llmaterial: error: " << e.what() << " (see llmaterial --help)\n";
-    return 2;
+    return fail_line(std::string(e.what()) + " (see llmaterial --help)");
   }
 
   try {
@@ -216,8 +206,7 @@ int main(int argc, char** argv) {
     if (*demo_cmd) return run_demo(demo);
   } catch (const std::exception& e) {
     // Third-party code (JSON, filesystem) may throw; the user still gets one clear line.
-    std::cerr << "llmaterial: error: internal: " << e.what() << "\n";
-    return 1;
+    return fail_line(std::string("internal: ") + e.what(), 1);
   }
   return 0;
 }

@@ -29,6 +29,8 @@ mean_std stats_of(const std::vector<frame_measurement>& v, F&& get) {
 struct pick {
   target_cell cell;
   float power = 0;
+  int frame = 0;
+  frame_measurement measured;  ///< the frame measured at its own pick (reused when the vote agrees)
 };
 
 }  // namespace
@@ -49,6 +51,8 @@ result<target_measurement> measure_target(const radar_cube& scene, const radar_c
 
   // Pass 1: a target per frame, then the cell most frames agree on (±1 bin, so a target between
   // two range bins that alternates between them still counts as one).
+  // Each frame is also measured at its own pick while it is processed: in the usual case every
+  // frame agrees with the vote and pass 2 below has nothing left to process.
   std::vector<pick> picks;
   std::optional<error> first_error;
   float peak_adc = 0;
@@ -57,11 +61,13 @@ result<target_measurement> measure_target(const radar_cube& scene, const radar_c
     peak_adc = std::max(peak_adc, fp->peak_adc_amplitude());
     auto c = fp->select_target(opt.window, hint);
     if (c) {
-      picks.push_back({*c, fp->rd_map()(c->range_bin, c->doppler_bin)});
+      picks.push_back({*c, fp->rd_map()(c->range_bin, c->doppler_bin), f, fp->measure(*c, opt.measure)});
     } else if (!first_error) {
       first_error = c.error();
     }
   }
+  // The detections reported are the last frame's (the processor's state now).
+  std::vector<detection> last_detections(fp->detections().begin(), fp->detections().end());
   if (picks.empty()) {
     error e = first_error.value_or(error{error_kind::no_target, "no target"});
     e.message += " [none of the " + std::to_string(scene.frames) + " frames had one; first frame shown]";
@@ -93,11 +99,21 @@ result<target_measurement> measure_target(const radar_cube& scene, const radar_c
   }
   const target_cell cell = picks[best].cell;
 
-  // Pass 2: measure every frame at that cell.
+  // Pass 2: every frame measured at that cell — reprocessing only the frames whose own pick was
+  // another cell (or none).
   target_measurement t;
   t.cell = cell;
   t.per_frame.reserve(static_cast<std::size_t>(scene.frames));
+  std::size_t next_pick = 0;
   for (int f = 0; f < scene.frames; ++f) {
+    while (next_pick < picks.size() && picks[next_pick].frame < f) ++next_pick;
+    const bool reuse = next_pick < picks.size() && picks[next_pick].frame == f &&
+                       picks[next_pick].cell.range_bin == cell.range_bin &&
+                       picks[next_pick].cell.doppler_bin == cell.doppler_bin;
+    if (reuse) {
+      t.per_frame.push_back(picks[next_pick].measured);
+      continue;
+    }
     if (auto r = fp->process(scene.frame(f)); !r) return tl::unexpected(r.error());
     t.per_frame.push_back(fp->measure(cell, opt.measure));
   }
@@ -149,7 +165,7 @@ result<target_measurement> measure_target(const radar_cube& scene, const radar_c
   }
   t.hint_used = hint != nullptr;
   t.background_subtracted = background != nullptr;
-  t.detections.assign(fp->detections().begin(), fp->detections().end());
+  t.detections = std::move(last_detections);
   return t;
 }
 

@@ -53,24 +53,6 @@ std::string_view trim(std::string_view s) {
 
 bool is_blank(std::string_view s) { return trim(s).empty(); }
 
-// "## Title ##" → level 2, "Title".
-int atx_heading(std::string_view line, std::string& text) {
-  std::string_view t = line;
-  std::size_t lead = 0;
-  while (lead < t.size() && lead < 4 && t[lead] == ' ') ++lead;
-  if (lead > 3) return 0;
-  t.remove_prefix(lead);
-  int level = 0;
-  while (level < int(t.size()) && t[level] == '#') ++level;
-  if (level < 1 || level > 6) return 0;
-  if (std::size_t(level) < t.size() && t[level] != ' ' && t[level] != '\t') return 0;
-  t.remove_prefix(level);
-  t = trim(t);
-  while (!t.empty() && t.back() == '#') t.remove_suffix(1);
-  text = std::string(trim(t));
-  return level;
-}
-
 bool is_rule_of(std::string_view line, char c) {
   line = trim(line);
   if (line.size() < 3) return false;
@@ -181,7 +163,7 @@ class structure_reader {
       }
       std::string heading;
       if (markdown) {
-        if (const int level = atx_heading(line, heading); level > 0) {
+        if (const int level = detail::atx_heading(line, heading); level > 0) {
           end_block();
           add_heading(level, heading);
           continue;

@@ -370,9 +370,7 @@ bool looks_like_markdown(std::string_view text) {
     if (nl == std::string_view::npos) nl = text.size();
     std::string_view line = text.substr(start, nl - start);
     start = nl + 1;
-    std::size_t h = 0;
-    while (h < line.size() && h < 7 && line[h] == '#') ++h;
-    if (h >= 1 && h <= 6 && h < line.size() && line[h] == ' ') return true;
+    if (std::string heading; detail::atx_heading(line, heading) > 0 && !heading.empty()) return true;
     // a table separator row under a header row: | --- | :---: |
     if (line.find("---") != std::string_view::npos && line.find('|') != std::string_view::npos &&
         line.find_first_not_of("|-: ") == std::string_view::npos && prev.find('|') != std::string_view::npos)
@@ -390,14 +388,7 @@ std::string markdown_title(std::string_view text) {
     if (nl == std::string_view::npos) nl = text.size();
     std::string_view line = text.substr(start, nl - start);
     start = nl + 1;
-    std::size_t h = 0;
-    while (h < line.size() && line[h] == '#') ++h;
-    if (h >= 1 && h <= 6 && h < line.size() && line[h] == ' ') {
-      std::string_view t = line.substr(h + 1);
-      while (!t.empty() && (t.back() == '#' || t.back() == ' ')) t.remove_suffix(1);
-      while (!t.empty() && t.front() == ' ') t.remove_prefix(1);
-      if (!t.empty()) return std::string(t);
-    }
+    if (std::string heading; detail::atx_heading(line, heading) > 0 && !heading.empty()) return heading;
     if (!prev.empty() && line.size() >= 3 && line.find_first_not_of('=') == std::string_view::npos)
       return std::string(prev);
     prev = line;

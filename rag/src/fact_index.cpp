@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
+#include <utility>
 
 #include "reflection_model.hpp"
 
@@ -10,6 +12,32 @@ namespace llmaterial::rag::detail {
 
 namespace {
 constexpr double conductor_gamma_lo = 0.97;
+}
+
+double split_normal::pdf(double x) const {
+  const double c = 2.0 / (std::sqrt(2 * std::numbers::pi) * (sigma_lo + sigma_hi));
+  const double z = (x - value) / (x < value ? sigma_lo : sigma_hi);
+  return c * std::exp(-0.5 * z * z);
+}
+
+double split_normal::cdf(double x) const {
+  auto phi = [](double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); };
+  const double wl = sigma_lo / (sigma_lo + sigma_hi), wh = sigma_hi / (sigma_lo + sigma_hi);
+  if (x <= value) return wl * 2 * phi((x - value) / sigma_lo);
+  return wl + wh * (2 * phi((x - value) / sigma_hi) - 1);
+}
+
+double split_normal::interval_likelihood(double a, double b) const {
+  if (b < a) std::swap(a, b);
+  if (b - a < 1e-6) return pdf(0.5 * (a + b));
+  return (cdf(b) - cdf(a)) / (b - a);
+}
+
+double split_normal::interval_z(double a, double b) const {
+  if (b < a) std::swap(a, b);
+  if (value < a) return (a - value) / sigma_hi;
+  if (value > b) return (value - b) / sigma_lo;
+  return 0;
 }
 
 std::optional<gamma_interval> predicted_gamma(const material_fact& f, double psi) {

@@ -22,6 +22,19 @@ struct gamma_interval {
   double lo = 0, hi = 0;
 };
 
+/// A measurement's distribution as a split normal: σ_lo below the value, σ_hi above (its 68 %
+/// interval). The reasoner and the fact index score documented intervals with the same maths.
+struct split_normal {
+  double value = 0, sigma_lo = 1, sigma_hi = 1;
+  double pdf(double x) const;
+  double cdf(double x) const;
+  /// Mean density over the uniform interval [a, b] (Occam: broad intervals score lower); the
+  /// density at the point when it is narrower than 1e-6.
+  double interval_likelihood(double a, double b) const;
+  /// Distance of the value from [a, b] in units of σ on that side (0 inside).
+  double interval_z(double a, double b) const;
+};
+
 /// Γ a *bulk* body described by the fact would show at incidence psi (radians): a conductor
 /// [0.97, 1]; an apparent permittivity through the lossless eq. 8; ε′ (with its documented loss)
 /// through the complex eq. 8; a half-space ρ as √ρ. Ranges are widened by 5 % (10 % when the text

@@ -157,36 +157,11 @@ measured_gamma gamma_of(const measurement& m, double psi) {
   return out;
 }
 
-double normal_cdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
-
-// Split-normal density of the measurement at x, and its cumulative.
-double meas_pdf(const measured_gamma& m, double x) {
-  const double c = 2.0 / (std::sqrt(2 * pi) * (m.s_lo + m.s_hi));
-  const double s = x < m.g ? m.s_lo : m.s_hi;
-  const double z = (x - m.g) / s;
-  return c * std::exp(-0.5 * z * z);
-}
-
-double meas_cdf(const measured_gamma& m, double x) {
-  const double wl = m.s_lo / (m.s_lo + m.s_hi), wh = m.s_hi / (m.s_lo + m.s_hi);
-  if (x <= m.g) return wl * 2 * normal_cdf((x - m.g) / m.s_lo);
-  return wl + wh * (2 * normal_cdf((x - m.g) / m.s_hi) - 1);
-}
-
-// Mean density over a uniform interval of Γ (Occam: broad intervals score lower).
-double interval_likelihood(const measured_gamma& m, double a, double b) {
-  if (b < a) std::swap(a, b);
-  if (b - a < 1e-6) return meas_pdf(m, 0.5 * (a + b));
-  return (meas_cdf(m, b) - meas_cdf(m, a)) / (b - a);
-}
-
-// Distance of the measurement from [a, b] in units of its own σ on that side.
-double interval_z(const measured_gamma& m, double a, double b) {
-  if (b < a) std::swap(a, b);
-  if (m.g < a) return (a - m.g) / m.s_hi;
-  if (m.g > b) return (m.g - b) / m.s_lo;
-  return 0;
-}
+// The measurement as a split normal (fact_index.hpp, shared with the store's fact index).
+detail::split_normal dist(const measured_gamma& m) { return {m.g, m.s_lo, m.s_hi}; }
+double meas_pdf(const measured_gamma& m, double x) { return dist(m).pdf(x); }
+double interval_likelihood(const measured_gamma& m, double a, double b) { return dist(m).interval_likelihood(a, b); }
+double interval_z(const measured_gamma& m, double a, double b) { return dist(m).interval_z(a, b); }
 
 // ------------------------------------------------------------------------------------------
 // Hypotheses

@@ -300,6 +300,24 @@ struct knowledge_store::impl {
   mutable std::vector<long long> touched;
   result<void> load_facts();
 
+  // After any write (ours or, seen through data_version, another connection's): the vector and
+  // fact caches and the chunk count are stale.
+  void invalidate_caches() {
+    cache_valid = false;
+    facts_valid = false;
+    chunk_total = -1;
+  }
+  // (id, text) of every chunk in id order: what reindexing and the fact index are built from.
+  result<std::vector<std::pair<long long, std::string>>> chunk_texts(std::string_view what) {
+    std::vector<std::pair<long long, std::string>> rows;
+    auto s = prepare("SELECT id, text FROM chunks ORDER BY id");
+    if (!s) return tl::unexpected(s.error());
+    int rc;
+    while ((rc = s->step()) == SQLITE_ROW) rows.emplace_back(s->i64(0), s->text(1));
+    if (rc != SQLITE_DONE) return fail_sql_u(what, rc);
+    return rows;
+  }
+
   error fail_sql(std::string_view what, int code) const {
     const char* msg = db ? sqlite3_errmsg(db.get()) : sqlite3_errstr(code);
     return error{error_kind::storage, "knowledge base '" + path + "': " + std::string(what) + " failed: " + msg +
@@ -406,9 +424,7 @@ struct knowledge_store::impl {
     const long long now = v->i64(0);
     v->reset();
     if (seen_data_version != -1 && now != seen_data_version) {
-      cache_valid = false;
-      facts_valid = false;
-      chunk_total = -1;
+      invalidate_caches();
       if (auto r = load_model(); !r) model.reset();  // the other writer may have reindexed
     }
     seen_data_version = now;
@@ -473,18 +489,18 @@ result<void> knowledge_store::impl::refresh_fact_index() {
   auto have = meta_get("fact_index_version");
   if (!have) return tl::unexpected(have.error());
   if (*have && **have == want) return {};
-  std::vector<std::pair<long long, std::string>> rows;
-  {
-    auto s = prepare("SELECT id, text FROM chunks ORDER BY id");
-    if (!s) return tl::unexpected(s.error());
-    int rc;
-    while ((rc = s->step()) == SQLITE_ROW) rows.emplace_back(s->i64(0), s->text(1));
-    if (rc != SQLITE_DONE) return fail_sql_u("reading chunks for the fact index", rc);
-  }
+  // Read and rebuild inside one write transaction: a `kb add` committed by another process between
+  // reading the chunks and deleting the facts would otherwise lose its facts for good (the version
+  // would then match), and two processes would both rebuild.
   auto txn = impl::transaction::begin(*this);
   if (!txn) return tl::unexpected(txn.error());
+  have = meta_get("fact_index_version");
+  if (!have) return tl::unexpected(have.error());
+  if (*have && **have == want) return txn->commit();  // the other process rebuilt it meanwhile
+  auto rows = chunk_texts("reading chunks for the fact index");
+  if (!rows) return tl::unexpected(rows.error());
   if (auto r = exec("DELETE FROM chunk_facts", "clearing the fact index"); !r) return r;
-  for (const auto& [id, text] : rows)
+  for (const auto& [id, text] : *rows)
     if (auto r = insert_facts(id, detail::reflection_spans(text)); !r) return r;
   if (auto r = meta_set("fact_index_version", want); !r) return r;
   facts_valid = false;
@@ -623,7 +639,10 @@ result<knowledge_store> knowledge_store::open(const std::string& path) {
 
 std::optional<std::pair<std::string, int>> knowledge_store::embedding_model() const { return impl_->model; }
 
-result<void> knowledge_store::check_embedder(const embedder& emb) const { return impl_->check(emb, "this embedder"); }
+result<void> knowledge_store::check_embedder(const embedder& emb) const {
+  impl_->notice_other_writers();  // another process may have reindexed with another model
+  return impl_->check(emb, "this embedder");
+}
 
 long long knowledge_store::chunk_count() const {
   auto s = impl_->prepare("SELECT count(*) FROM chunks");
@@ -678,9 +697,7 @@ result<void> knowledge_store::remove_document(long long id) {
     return fail(error_kind::not_found, "knowledge base '" + impl_->path + "': no document with id " +
                                            std::to_string(id) + " (list the documents to see their ids)");
   if (auto r = txn->commit(); !r) return r;
-  impl_->cache_valid = false;
-  impl_->facts_valid = false;
-  impl_->chunk_total = -1;
+  impl_->invalidate_caches();
   return {};
 }
 
@@ -822,9 +839,7 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
     if (auto r = m.meta_set("embedding_dim", std::to_string(dim)); !r) return tl::unexpected(r.error());
   }
   if (auto r = txn->commit(); !r) return tl::unexpected(r.error());
-  m.cache_valid = false;
-  m.facts_valid = false;
-  m.chunk_total = -1;
+  m.invalidate_caches();
   if (!m.model) m.model.emplace(model, dim);
   report.document = std::move(info);
   report.result = *existing ? ingest_report::outcome::replaced : ingest_report::outcome::added;
@@ -833,18 +848,17 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
 
 result<int> knowledge_store::reindex(embedder& emb) {
   impl& m = *impl_;
+  auto rows = m.chunk_texts("reading chunks to reindex");
+  if (!rows) return tl::unexpected(rows.error());
   std::vector<long long> ids;
   std::vector<std::string> texts;
-  {
-    auto s = m.prepare("SELECT id, text FROM chunks ORDER BY id");
-    if (!s) return tl::unexpected(s.error());
-    int rc;
-    while ((rc = s->step()) == SQLITE_ROW) {
-      ids.push_back(s->i64(0));
-      texts.push_back(s->text(1));
-    }
-    if (rc != SQLITE_DONE) return m.fail_sql_u("reading chunks to reindex", rc);
+  ids.reserve(rows->size());
+  texts.reserve(rows->size());
+  for (auto& [id, text] : *rows) {
+    ids.push_back(id);
+    texts.push_back(std::move(text));
   }
+  rows->clear();
   // Embedding runs inside the transaction, batch by batch, so memory stays bounded by one batch of
   // vectors; a failure (or a kill) rolls back to the old, consistent embeddings.
   auto txn = impl::transaction::begin(m);
@@ -870,9 +884,7 @@ result<int> knowledge_store::reindex(embedder& emb) {
   if (auto r = m.meta_set("embedding_model", model); !r) return tl::unexpected(r.error());
   if (auto r = m.meta_set("embedding_dim", std::to_string(dim)); !r) return tl::unexpected(r.error());
   if (auto r = txn->commit(); !r) return tl::unexpected(r.error());
-  m.cache_valid = false;
-  m.facts_valid = false;
-  m.chunk_total = -1;
+  m.invalidate_caches();
   m.model.emplace(model, dim);
   return int(ids.size());
 }
@@ -895,6 +907,7 @@ result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, 
   if (k <= 0) return fail(error_kind::invalid_argument, "search_bm25: k must be at least 1 (got " + std::to_string(k) + ")");
   impl& m = *impl_;
   const impl::read_scope scope(m);
+  m.notice_other_writers();  // the chunk count that sizes the BM25 budget
   // User text → an FTS5 query that cannot be a syntax error: each word double-quoted (so AND, NEAR,
   // *, ^, :, - and quotes are plain text), OR-ed; stop words dropped unless nothing else remains.
   std::string buf;
@@ -1064,24 +1077,12 @@ result<std::vector<hit>> knowledge_store::search_facts(const reflection_target& 
   if (auto r = m.load_facts(); !r) return tl::unexpected(r.error());
   const double z = reflection_target::z_tolerance;
   const double a = target.value - z * target.sigma_lo, b = target.value + z * target.sigma_hi;
-  // Split normal: σ_lo below the value, σ_hi above; cdf and pdf share the normalisation
-  // 2 / (√(2π)(σ_lo + σ_hi)).
-  const double norm = 2.0 / (target.sigma_lo + target.sigma_hi);
-  const double r2 = 1.0 / std::sqrt(2.0);
-  auto cdf = [&](double x) {
-    if (x <= target.value) return norm * target.sigma_lo * 0.5 * std::erfc((target.value - x) / target.sigma_lo * r2);
-    return norm * (target.sigma_lo * 0.5 + target.sigma_hi * 0.5 * std::erf((x - target.value) / target.sigma_hi * r2));
-  };
-  auto pdf = [&](double x) {
-    const double u = (x - target.value) / (x <= target.value ? target.sigma_lo : target.sigma_hi);
-    return norm / std::sqrt(2 * 3.14159265358979323846) * std::exp(-0.5 * u * u);
-  };
+  const detail::split_normal meas{target.value, target.sigma_lo, target.sigma_hi};
   // Each chunk keeps its best span; `touched` lists the chunks seen, to reset the scratch after.
   m.touched.clear();
   auto visit = [&](const impl::span_row& r) {
     if (r.hi < a || r.lo > b) return;
-    const double width = double(r.hi) - double(r.lo);
-    const double like = width > 1e-6 ? (cdf(r.hi) - cdf(r.lo)) / width : pdf(0.5 * (double(r.lo) + r.hi));
+    const double like = meas.interval_likelihood(r.lo, r.hi);
     float& best = m.best_like[std::size_t(r.chunk)];
     if (best < 0) m.touched.push_back(r.chunk);
     if (float(like) > best) {
@@ -1111,9 +1112,7 @@ result<std::vector<hit>> knowledge_store::search_facts(const reflection_target& 
     h.fact_rank = int(out.size()) + 1;
     const impl::span_row& r = *m.best_span[std::size_t(id)];
     h.fact_material = m.fact_materials[std::size_t(r.material)];
-    h.fact_distance = target.value < r.lo   ? (r.lo - target.value) / target.sigma_hi
-                      : target.value > r.hi ? (target.value - r.hi) / target.sigma_lo
-                                            : 0.0;
+    h.fact_distance = meas.interval_z(r.lo, r.hi);
     h.score = m.best_like[std::size_t(id)];
     out.push_back(std::move(h));
   }

@@ -169,4 +169,26 @@ bool is_number(std::string_view word) noexcept {
   return word.front() >= '0' && word.front() <= '9';
 }
 
+int atx_heading(std::string_view line, std::string& text) {
+  auto trim = [](std::string_view t) {
+    while (!t.empty() && (t.front() == ' ' || t.front() == '\t' || t.front() == '\r')) t.remove_prefix(1);
+    while (!t.empty() && (t.back() == ' ' || t.back() == '\t' || t.back() == '\r')) t.remove_suffix(1);
+    return t;
+  };
+  std::string_view t = line;
+  std::size_t lead = 0;
+  while (lead < t.size() && lead < 4 && t[lead] == ' ') ++lead;
+  if (lead > 3) return 0;
+  t.remove_prefix(lead);
+  int level = 0;
+  while (level < int(t.size()) && t[level] == '#') ++level;
+  if (level < 1 || level > 6) return 0;
+  if (std::size_t(level) < t.size() && t[level] != ' ' && t[level] != '\t') return 0;
+  t.remove_prefix(level);
+  t = trim(t);
+  while (!t.empty() && t.back() == '#') t.remove_suffix(1);
+  text = std::string(trim(t));
+  return level;
+}
+
 }  // namespace llmaterial::rag::detail

@@ -32,6 +32,11 @@ bool is_word_char(char32_t c) noexcept;
 void tokenize_lower(std::string_view text, std::string& buffer,
                     std::vector<std::pair<std::uint32_t, std::uint32_t>>& spans);
 
+/// A Markdown ATX heading: "## Title ##" → 2 with text "Title"; up to 3 leading spaces, 1–6 '#'
+/// followed by a space, a tab or the end of the line. 0 (text untouched) when `line` is not one.
+/// The chunker, the format sniffing and the title all read headings through this.
+int atx_heading(std::string_view line, std::string& text);
+
 /// English function words that carry no retrieval signal ("of", "the", "at", ...); `word` lower case.
 bool is_stop_word(std::string_view word) noexcept;
 /// Digits with optional decimal separators.

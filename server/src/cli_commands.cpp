@@ -18,12 +18,18 @@ namespace llmaterial::server {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace {
-
-int fail_line(const std::string& message, int code = 2) {
+int fail_line(const std::string& message, int code) {
   std::cerr << "llmaterial: error: " << message << "\n";
   return code;
 }
+
+int fail_with(const pipeline_error& e) {
+  if (e.kind == "internal") return fail_line(e.message, 1);
+  if (e.kind == "no_target") return fail_line(e.message, 3);
+  return fail_line(e.message, 2);
+}
+
+namespace {
 
 tl::expected<write_options, std::string> make_write_options(const std::string& layout, const std::string& iq) {
   write_options w;

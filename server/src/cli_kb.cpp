@@ -19,13 +19,6 @@ using nlohmann::json;
 
 namespace {
 
-int fail_line(const std::string& message, int code = 2) {
-  std::cerr << "llmaterial: error: " << message << "\n";
-  return code;
-}
-
-int fail_with(const pipeline_error& e) { return fail_line(e.message, e.kind == "internal" ? 1 : 2); }
-
 std::string shorten(std::string s, std::size_t n) {
   for (auto& c : s)
     if (c == '\n') c = ' ';
@@ -122,7 +115,6 @@ llm_settings to_llm_settings(const llm_cli& o) {
     s = *o.config_settings;
     std::erase_if(s.endpoints, [&](const llm_endpoint& e) { return e.kind != o.llm; });
     if (!s.endpoints.empty()) return s;
-    s.endpoints.clear();
   }
   llm_endpoint e;
   e.kind = o.llm;
@@ -189,7 +181,7 @@ int run_kb(const std::vector<CLI::App*>& cmds, const kb_command_cli& o) {
       auto r = add_file(*kb, f);
       if (!r) {
         // One bad file must not lose the others: report it and go on.
-        std::cerr << "llmaterial: error: " << r.error().message << "\n";
+        fail_line(r.error().message);
         ++failures;
         continue;
       }

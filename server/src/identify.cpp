@@ -19,7 +19,8 @@ pipeline_error from_rag(const rag::error& e, const std::string& context = {}) {
   return pipeline_error{rag::to_string(e.kind), context.empty() ? e.message : context + ": " + e.message};
 }
 
-std::unique_ptr<rag::embedder> make_embedder(const kb_options& o, std::string& problem) {
+std::unique_ptr<rag::embedder> make_embedder(const kb_options& o, std::string& problem,
+                                             std::vector<std::string>& warnings) {
   if (o.embedder == "builtin") return rag::make_builtin_embedder();
   if (!o.embed_endpoint) {
     problem = "embedder '" + o.embedder + "' needs an endpoint (URL and embedding model)";
@@ -30,13 +31,13 @@ std::unique_ptr<rag::embedder> make_embedder(const kb_options& o, std::string& p
     llm_endpoint e = *o.embed_endpoint;
     if (e.model.empty()) {
       // The store records the embedding model's name, so it must be the server's real one.
-      auto served = list_openai_models(e);
-      if (!served || served->empty()) {
-        problem = "no embedding model given (--embed-model) and " + e.base_url + " did not list one" +
-                  (served ? std::string() : ": " + served.error().message);
+      auto served = first_served_model(e);
+      if (!served) {
+        problem = "no embedding model given (--embed-model) and none found: " + served.error().message;
         return nullptr;
       }
-      e.model = served->front();
+      e.model = served->model;
+      if (!served->warning.empty()) warnings.push_back(served->warning);
     }
     return make_openai_embedder(e);
   }
@@ -70,9 +71,10 @@ pipeline_result<knowledge_base> open_knowledge_base(const kb_options& options) {
   auto store = rag::knowledge_store::open(path.string());
   if (!store) return tl::unexpected(from_rag(store.error(), path.string()));
   std::string problem;
-  auto emb = make_embedder(options, problem);
+  std::vector<std::string> warnings;
+  auto emb = make_embedder(options, problem, warnings);
   if (!emb) return tl::unexpected(pipeline_error{"invalid_argument", problem});
-  knowledge_base kb{std::move(*store), std::move(emb), path, {}};
+  knowledge_base kb{std::move(*store), std::move(emb), path, std::move(warnings)};
   if (options.builtin_docs) {
     for (const auto& d : builtin_documents()) {
       const auto* b = reinterpret_cast<const std::byte*>(d.text.data());

@@ -71,21 +71,17 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
     return tl::unexpected(llm_error{llm_error::kind::unsupported, "unknown LLM kind '" + configured.kind + "' (ollama or openai)"});
   std::vector<std::string> warnings;
   llm_endpoint e = configured;
+  // The whole attempt, model discovery included, counts against total_timeout_s.
+  const auto deadline = steady::now() + std::chrono::duration_cast<steady::duration>(
+                                            std::chrono::duration<double>(std::max(0.001, e.total_timeout_s)));
   if (e.kind == "openai" && e.model.empty()) {
     // No model configured: ask the server what it serves (llama.cpp answers any name, vLLM and LM
     // Studio only the ones they loaded).
-    auto served = list_openai_models(e);
+    auto served = first_served_model(e);
     if (!served) return tl::unexpected(served.error());
-    if (served->empty())
-      return tl::unexpected(llm_error{llm_error::kind::http, detail::openai_url(e.base_url, "/models") +
-                                                                 " lists no model: load one, or pass --model"});
-    e.model = served->front();
-    if (served->size() > 1)
-      warnings.push_back(describe(e) + ": no model configured; using '" + e.model + "', the first of the " +
-                         std::to_string(served->size()) + " the server lists (pass --model to choose)");
+    e.model = served->model;
+    if (!served->warning.empty()) warnings.push_back(served->warning);
   }
-  const auto deadline = steady::now() + std::chrono::duration_cast<steady::duration>(
-                                            std::chrono::duration<double>(std::max(0.001, e.total_timeout_s)));
   const std::string who = describe(e) + ": ";
 
   llm_prompt prompt = build_prompt(m, hits, rag, e.num_ctx, reasoning_reserve(e.num_ctx));

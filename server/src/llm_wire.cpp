@@ -13,18 +13,29 @@ std::string describe(const llm_endpoint& e) {
          (e.model.empty() ? std::string() : " (model " + e.model + ")");
 }
 
-void ndjson_splitter::feed(std::string_view bytes, const std::function<void(std::string_view)>& line) {
-  buf_.append(bytes);
+namespace {
+// Appends `bytes` to `buf` and calls `line` for each complete line (without '\n' / '\r\n'),
+// keeping the unfinished rest in `buf`. Both stream framings are line-based.
+template <class F>
+void for_each_complete_line(std::string& buf, std::string_view bytes, F&& line) {
+  buf.append(bytes);
   std::size_t start = 0;
   for (;;) {
-    const auto nl = buf_.find('\n', start);
+    const auto nl = buf.find('\n', start);
     if (nl == std::string::npos) break;
-    std::string_view l(buf_.data() + start, nl - start);
+    std::string_view l(buf.data() + start, nl - start);
     if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
-    if (l.find_first_not_of(" \t") != std::string_view::npos) line(l);
+    line(l);
     start = nl + 1;
   }
-  buf_.erase(0, start);
+  buf.erase(0, start);
+}
+}  // namespace
+
+void ndjson_splitter::feed(std::string_view bytes, const std::function<void(std::string_view)>& line) {
+  for_each_complete_line(buf_, bytes, [&](std::string_view l) {
+    if (l.find_first_not_of(" \t") != std::string_view::npos) line(l);
+  });
 }
 
 void ndjson_splitter::finish(const std::function<void(std::string_view)>& line) {
@@ -77,17 +88,7 @@ void sse_parser::line(std::string_view l, const std::function<void(std::string_v
 
 void sse_parser::feed(std::string_view bytes, const std::function<void(std::string_view, bool)>& event,
                       const std::function<void()>& comment) {
-  buf_.append(bytes);
-  std::size_t start = 0;
-  for (;;) {
-    const auto nl = buf_.find('\n', start);
-    if (nl == std::string::npos) break;
-    std::string_view l(buf_.data() + start, nl - start);
-    if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
-    line(l, event, comment);
-    start = nl + 1;
-  }
-  buf_.erase(0, start);
+  for_each_complete_line(buf_, bytes, [&](std::string_view l) { line(l, event, comment); });
 }
 
 void sse_parser::finish(const std::function<void(std::string_view, bool)>& event) {
@@ -252,11 +253,17 @@ tl::expected<void, llm_error> check_health(const llm_endpoint& e) {
   const bool ollama = e.kind == "ollama";
   if (!ollama && e.kind != "openai")
     return tl::unexpected(llm_error{llm_error::kind::unsupported, "unknown LLM kind '" + e.kind + "'"});
+  // OpenAI-compatible: healthy when it answers its model list. llama.cpp serves whatever it loaded
+  // under any name, so the list is not matched against the model.
+  if (!ollama) {
+    auto served = list_openai_models(e);
+    if (!served) return tl::unexpected(served.error());
+    return {};
+  }
   http_request req;
   req.method = "GET";
-  req.url = ollama ? detail::join_url(e.base_url, "/api/tags") : detail::openai_url(e.base_url, "/models");
+  req.url = detail::join_url(e.base_url, "/api/tags");
   req.timeouts = {e.connect_timeout_s, e.connect_timeout_s, e.connect_timeout_s, 3 * e.connect_timeout_s};
-  if (!ollama && !e.api_key.empty()) req.headers.emplace_back("Authorization", "Bearer " + e.api_key);
   auto res = http_fetch(req);
   if (!res) return tl::unexpected(detail::from_http(res.error(), e, false));
   if (res->status != 200) return tl::unexpected(detail::from_status(*res, req.url, e));
@@ -264,21 +271,28 @@ tl::expected<void, llm_error> check_health(const llm_endpoint& e) {
   if (j.is_discarded() || !j.is_object())
     return tl::unexpected(llm_error{llm_error::kind::protocol, req.url + " did not answer JSON: " +
                                                                    error_body_message(res->body)});
-  if (ollama) {
-    // Ollama lists "qwen3:8b" or "llama3.2:latest"; a configured "llama3.2" means ":latest".
-    if (e.model.empty()) return {};
-    const std::string want = e.model.find(':') == std::string::npos ? e.model + ":latest" : e.model;
-    for (const auto& mdl : j.value("models", nlohmann::json::array())) {
-      const std::string n = mdl.value("name", mdl.value("model", ""));
-      if (n == e.model || n == want) return {};
-    }
-    return tl::unexpected(llm_error{llm_error::kind::http, "model '" + e.model + "' is not installed at " +
-                                                               e.base_url + " (ollama pull " + e.model + ")"});
+  // Ollama lists "qwen3:8b" or "llama3.2:latest"; a configured "llama3.2" means ":latest".
+  if (e.model.empty()) return {};
+  const std::string want = e.model.find(':') == std::string::npos ? e.model + ":latest" : e.model;
+  for (const auto& mdl : j.value("models", nlohmann::json::array())) {
+    const std::string n = mdl.value("name", mdl.value("model", ""));
+    if (n == e.model || n == want) return {};
   }
-  // llama.cpp serves whatever it loaded under any name, so the list is not matched against the model.
-  if (!j.contains("data"))
-    return tl::unexpected(llm_error{llm_error::kind::protocol, req.url + " answered without a model list"});
-  return {};
+  return tl::unexpected(llm_error{llm_error::kind::http, "model '" + e.model + "' is not installed at " +
+                                                             e.base_url + " (ollama pull " + e.model + ")"});
+}
+
+tl::expected<served_model, llm_error> first_served_model(const llm_endpoint& e) {
+  auto served = list_openai_models(e);
+  if (!served) return tl::unexpected(served.error());
+  if (served->empty())
+    return tl::unexpected(llm_error{llm_error::kind::http, detail::openai_url(e.base_url, "/models") +
+                                                               " lists no model: load one, or pass --model"});
+  served_model out{served->front(), {}};
+  if (served->size() > 1)
+    out.warning = describe(e) + ": no model configured; using '" + out.model + "', the first of the " +
+                  std::to_string(served->size()) + " the server lists (pass --model to choose)";
+  return out;
 }
 
 tl::expected<std::vector<std::string>, llm_error> list_openai_models(const llm_endpoint& e) {

@@ -68,6 +68,10 @@ std::string recorded_request::header(const std::string& lower_name) const {
   return it == headers.end() ? std::string() : it->second;
 }
 
+bool recorded_request::targets(const std::string& path) const {
+  return target == path || target.rfind(path + "?", 0) == 0;
+}
+
 std::string http_date() {
   char b[64];
   const std::time_t t = std::time(nullptr);
@@ -127,6 +131,14 @@ std::string fake_http_server::base_url() const { return "http://127.0.0.1:" + st
 std::vector<recorded_request> fake_http_server::requests() const {
   std::lock_guard lock(mu_);
   return requests_;
+}
+
+std::vector<recorded_request> fake_http_server::requests_to(const std::string& path) const {
+  std::lock_guard lock(mu_);
+  std::vector<recorded_request> out;
+  for (const auto& r : requests_)
+    if (r.targets(path)) out.push_back(r);
+  return out;
 }
 
 void fake_http_server::stop() {

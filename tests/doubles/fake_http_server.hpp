@@ -27,6 +27,8 @@ struct recorded_request {
   std::string body;
   nlohmann::json json;                        ///< body parsed as JSON; null when it is not JSON
   std::string header(const std::string& lower_name) const;
+  /// Whether the request is for `path` (ignoring a query string).
+  bool targets(const std::string& path) const;
 };
 
 class fake_http_server;
@@ -72,6 +74,8 @@ class fake_http_server {
   /// "http://127.0.0.1:<port>"
   std::string base_url() const;
   std::vector<recorded_request> requests() const;
+  /// The recorded requests to one path, e.g. "/api/chat".
+  std::vector<recorded_request> requests_to(const std::string& path) const;
   void stop();
 
  private:

@@ -10,10 +10,6 @@ namespace {
 
 const char* created_at() { return "2025-06-01T12:00:00.123456789Z"; }
 
-bool target_is(const recorded_request& r, const char* path) {
-  return r.target == path || r.target.rfind(std::string(path) + "?", 0) == 0;
-}
-
 std::string error_json(const std::string& message) { return ojson{{"error", message}}.dump(); }
 
 }  // namespace
@@ -77,12 +73,6 @@ void fake_ollama::set_embed_dimension(int d) {
   embed_dim_ = d;
 }
 
-std::vector<recorded_request> fake_ollama::requests_to(const std::string& path) const {
-  std::vector<recorded_request> out;
-  for (auto& r : server_.requests())
-    if (target_is(r, path.c_str())) out.push_back(r);
-  return out;
-}
 
 ollama_chat_script fake_ollama::reasoning(const std::string& thinking, const std::string& content) {
   ollama_chat_script s;
@@ -105,9 +95,9 @@ bool fake_ollama::installed(const std::string& model) const {
 }
 
 void fake_ollama::handle(const recorded_request& r, response_writer& w) {
-  if (r.method == "POST" && target_is(r, "/api/chat")) return chat(r, w);
-  if (r.method == "POST" && target_is(r, "/api/embed")) return embed(r, w);
-  if (r.method == "GET" && target_is(r, "/api/tags")) {
+  if (r.method == "POST" && r.targets("/api/chat")) return chat(r, w);
+  if (r.method == "POST" && r.targets("/api/embed")) return embed(r, w);
+  if (r.method == "GET" && r.targets("/api/tags")) {
     int status;
     std::vector<std::string> models;
     {

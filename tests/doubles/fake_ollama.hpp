@@ -50,8 +50,7 @@ class fake_ollama {
   void set_embed_dimension(int d);
 
   std::vector<recorded_request> requests() const { return server_.requests(); }
-  /// The recorded requests to one path, e.g. "/api/chat".
-  std::vector<recorded_request> requests_to(const std::string& path) const;
+  std::vector<recorded_request> requests_to(const std::string& path) const { return server_.requests_to(path); }
   void stop() { server_.stop(); }
 
   /// A reasoning-pass reply: the trace as thinking pieces, a short text conclusion as content.

@@ -12,10 +12,6 @@ namespace {
 
 constexpr long long created = 1748779200;
 
-bool target_is(const recorded_request& r, const char* path) {
-  return r.target == path || r.target.rfind(std::string(path) + "?", 0) == 0;
-}
-
 }  // namespace
 
 std::string openai_error_object(const std::string& message, const std::string& type, const std::string& code) {
@@ -65,12 +61,6 @@ void fake_openai::set_embed_reversed(bool b) {
   embed_reversed_ = b;
 }
 
-std::vector<recorded_request> fake_openai::requests_to(const std::string& path) const {
-  std::vector<recorded_request> out;
-  for (auto& r : server_.requests())
-    if (target_is(r, path.c_str())) out.push_back(r);
-  return out;
-}
 
 openai_chat_script fake_openai::reasoning(const std::string& reasoning, const std::string& content) {
   openai_chat_script s;
@@ -96,7 +86,7 @@ void fake_openai::handle(const recorded_request& r, response_writer& w) {
            openai_error_object("Incorrect API key provided.", "invalid_request_error", "invalid_api_key"));
     return;
   }
-  if (r.method == "POST" && (target_is(r, "/v1/chat/completions") || target_is(r, "/v1/embeddings"))) {
+  if (r.method == "POST" && (r.targets("/v1/chat/completions") || r.targets("/v1/embeddings"))) {
     bool refuse = false;
     const std::string model = r.json.is_object() ? r.json.value("model", "") : "";
     {
@@ -108,9 +98,9 @@ void fake_openai::handle(const recorded_request& r, response_writer& w) {
       return;
     }
   }
-  if (r.method == "POST" && target_is(r, "/v1/chat/completions")) return chat(r, w);
-  if (r.method == "POST" && target_is(r, "/v1/embeddings")) return embeddings(r, w);
-  if (r.method == "GET" && target_is(r, "/v1/models")) {
+  if (r.method == "POST" && r.targets("/v1/chat/completions")) return chat(r, w);
+  if (r.method == "POST" && r.targets("/v1/embeddings")) return embeddings(r, w);
+  if (r.method == "GET" && r.targets("/v1/models")) {
     int status;
     std::vector<std::string> models;
     {
@@ -132,7 +122,7 @@ void fake_openai::handle(const recorded_request& r, response_writer& w) {
     w.send(200, "application/json; charset=utf-8", ojson{{"object", "list"}, {"data", data}}.dump());
     return;
   }
-  if (r.method == "GET" && target_is(r, "/health")) {
+  if (r.method == "GET" && r.targets("/health")) {
     w.send(200, "application/json; charset=utf-8", R"({"status":"ok"})");
     return;
   }

@@ -60,7 +60,7 @@ class fake_openai {
   void set_embed_reversed(bool b);
 
   std::vector<recorded_request> requests() const { return server_.requests(); }
-  std::vector<recorded_request> requests_to(const std::string& path) const;
+  std::vector<recorded_request> requests_to(const std::string& path) const { return server_.requests_to(path); }
   void stop() { server_.stop(); }
 
   static openai_chat_script reasoning(const std::string& reasoning, const std::string& content = "");

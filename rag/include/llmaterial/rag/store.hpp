@@ -156,7 +156,8 @@ struct retrieval_options {
 result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& emb, const std::string& query,
                                        const retrieval_options& options = {});
 /// The same with a measured reflection: the fact-index list (search_facts, `candidates` long)
-/// joins the fusion as a third list, and `options.evidence` of its exact matches are kept.
+/// joins the fusion as a third list, and the best chunk of each of its first `options.evidence`
+/// distinct materials is kept among the k hits.
 result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& emb, const std::string& query,
                                        const std::optional<reflection_target>& target,
                                        const retrieval_options& options = {});

@@ -80,6 +80,11 @@ struct eval_cli {
   kb_cli kb;
 };
 
+/// Prints "llmaterial: error: <message>" (one line on stderr) and returns `code`.
+int fail_line(const std::string& message, int code = 2);
+/// The same for a pipeline error, with the CLI's exit codes: 1 internal, 3 no target, 2 otherwise.
+int fail_with(const pipeline_error& e);
+
 void add_llm_options(CLI::App* cmd, llm_cli& o);
 /// The endpoint settings `o` selects (empty endpoints for builtin).
 llm_settings to_llm_settings(const llm_cli& o);

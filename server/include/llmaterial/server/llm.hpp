@@ -167,6 +167,15 @@ tl::expected<void, llm_error> check_health(const llm_endpoint& e);
 /// model is configured: vLLM and LM Studio route by `model` and refuse a name they do not serve.
 tl::expected<std::vector<std::string>, llm_error> list_openai_models(const llm_endpoint& e);
 
+/// The model to use when none is configured: the first one list_openai_models gives, with a
+/// warning naming the endpoint when the server lists several. Errors: those of
+/// list_openai_models, and an empty list.
+struct served_model {
+  std::string model;
+  std::string warning;  ///< empty when the server lists exactly one
+};
+tl::expected<served_model, llm_error> first_served_model(const llm_endpoint& e);
+
 /// Reads the error message out of any error body shape of peers.md C.5: {"error":{"message",...}},
 /// {"error":"..."}, {"object":"error","message"}, {"detail":"..."}, {"message":"..."}, plain text,
 /// empty. Adds type/code when present ("Loading model (unavailable_error, 503)").
