@@ -214,38 +214,44 @@ bool cpu_has_avx2() {
 }
 #endif  // LLM_X86
 
+// |c|² of 8 complex values at f (16 floats). Grouped: the cells in the order 0 1 4 5 2 3 6 7 (what
+// the in-lane shuffles give, without the cross-lane ones). Inlined into each SIMD clone below.
+template <bool Grouped>
+[[gnu::always_inline]] inline v8f power8(const float* f) {
+  const v8f a = load8(f), b = load8(f + 8);
+  const v8f a2 = a * a, b2 = b * b;
+  if constexpr (Grouped) {
+    return __builtin_shufflevector(a2, b2, 0, 2, 8, 10, 4, 6, 12, 14) +
+           __builtin_shufflevector(a2, b2, 1, 3, 9, 11, 5, 7, 13, 15);
+  } else {
+    return __builtin_shufflevector(a2, b2, 0, 2, 4, 6, 8, 10, 12, 14) +
+           __builtin_shufflevector(a2, b2, 1, 3, 5, 7, 9, 11, 13, 15);
+  }
+}
+
 // rd[i] = (first ? 0 : rd[i]) + |c[i]|² over `n` complex values.
-LLM_SIMD_CLONES
-void accumulate_power(const cfloat* c, float* rd, std::size_t n, bool first) {
+template <bool Grouped>
+[[gnu::always_inline]] inline void accumulate_power_body(const cfloat* c, float* rd, std::size_t n, bool first) {
   const float* f = reinterpret_cast<const float*>(c);
   std::size_t i = 0;
   for (; i + 8 <= n; i += 8) {
-    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
-    const v8f a2 = a * a, b2 = b * b;
-    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 4, 6, 8, 10, 12, 14);
-    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 5, 7, 9, 11, 13, 15);
-    const v8f p = re + im;
+    const v8f p = power8<Grouped>(f + 2 * i);
     store8(rd + i, first ? p : load8(rd + i) + p);
   }
   for (; i < n; ++i) rd[i] = (first ? 0.0f : rd[i]) + norm2(c[i]);
 }
 
-// accumulate_power with the RD cells of each group of 8 in the order 0 1 4 5 2 3 6 7 (what the
-// in-lane shuffles give, without the cross-lane ones); unpermute_groups restores the order once
-// after the last channel. The tail beyond the last full group stays in natural order.
+LLM_SIMD_CLONES
+void accumulate_power(const cfloat* c, float* rd, std::size_t n, bool first) {
+  accumulate_power_body<false>(c, rd, n, first);
+}
+
+// accumulate_power with the RD cells of each group of 8 in power8<true>'s order; unpermute_groups
+// restores the order once after the last channel. The tail beyond the last full group stays in
+// natural order.
 LLM_SIMD_CLONES
 void accumulate_power_grouped(const cfloat* c, float* rd, std::size_t n, bool first) {
-  const float* f = reinterpret_cast<const float*>(c);
-  std::size_t i = 0;
-  for (; i + 8 <= n; i += 8) {
-    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
-    const v8f a2 = a * a, b2 = b * b;
-    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 8, 10, 4, 6, 12, 14);
-    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 9, 11, 5, 7, 13, 15);
-    const v8f p = re + im;
-    store8(rd + i, first ? p : load8(rd + i) + p);
-  }
-  for (; i < n; ++i) rd[i] = (first ? 0.0f : rd[i]) + norm2(c[i]);
+  accumulate_power_body<true>(c, rd, n, first);
 }
 
 void unpermute_groups(float* rd, std::size_t n) {
@@ -261,13 +267,7 @@ void scaled_power(const cfloat* c, float* out, std::size_t n, float scale) {
   const float* f = reinterpret_cast<const float*>(c);
   const v8f vs = {scale, scale, scale, scale, scale, scale, scale, scale};
   std::size_t i = 0;
-  for (; i + 8 <= n; i += 8) {
-    const v8f a = load8(f + 2 * i), b = load8(f + 2 * i + 8);
-    const v8f a2 = a * a, b2 = b * b;
-    const v8f re = __builtin_shufflevector(a2, b2, 0, 2, 4, 6, 8, 10, 12, 14);
-    const v8f im = __builtin_shufflevector(a2, b2, 1, 3, 5, 7, 9, 11, 13, 15);
-    store8(out + i, (re + im) * vs);
-  }
+  for (; i + 8 <= n; i += 8) store8(out + i, power8<false>(f + 2 * i) * vs);
   for (; i < n; ++i) out[i] = norm2(c[i]) * scale;
 }
 
@@ -454,21 +454,18 @@ result<background_model> build_background_model(const radar_cube& bg, const rada
 struct frame_processor::impl {
   processing_options opt;
   int n = 0, l = 0, v = 0, zd = 0, m = 0;  // samples, loops, channels, zero-Doppler bin, angle FFT
-  double range_bin_m = 0, velocity_bin_mps = 0, wavelength_m = 0, chirp_period_s = 0, loop_period_s = 0;
+  double range_bin_m = 0, velocity_bin_mps = 0, chirp_period_s = 0, loop_period_s = 0;
   std::vector<int> slot;         // TDM slot of each virtual channel
   std::vector<int> az;           // azimuth channels, sorted by x
   std::vector<int> az_index;     // their positions on the FFT grid
   linear_array az_array;
   std::optional<doa_grid> grid;  // the default doa_options grid on az_array (config-only work)
-  double az_spacing_m = 0;
   std::vector<int> ra_bins;      // FFT bin of each RA column
   // ra_bins as runs of consecutive bins: columns [run_col[j], run_col[j + 1]) are bins
   // run_bin[j], run_bin[j] + 1, ... (two runs: the negative then the non-negative frequencies).
   std::vector<int> run_col, run_bin;
   std::vector<double> ra_u;      // u = sinθ of each RA column
-  std::vector<float> range_win;
   std::vector<float> range_win2;  // the range window duplicated per I/Q component
-  std::vector<float> doppler_win;
   std::vector<cfloat> dmod;      // Doppler window × fftshift modulation
   window_gains rg, dg;
 
@@ -506,7 +503,7 @@ struct frame_processor::impl {
   float peak_adc = 0;
 
   // measurement scratch
-  std::vector<cfloat> kernel, snap;
+  std::vector<cfloat> snap;
   std::vector<float> kernel_re2, kernel_im2;  // the kernel's parts, each duplicated per component
   // Channel-summed autocorrelation of z, lags 0..N−1, as real and imaginary parts (zero-padded
   // by 8 for trig_sum).
@@ -545,7 +542,6 @@ struct frame_processor::impl {
     double wr = 1.0, wi = 0.0;
     for (int i = 0; i < n; ++i) {
       const cfloat k(static_cast<float>(wr), static_cast<float>(wi));
-      kernel[static_cast<std::size_t>(i)] = k;
       kernel_re2[2 * static_cast<std::size_t>(i)] = kernel_re2[2 * static_cast<std::size_t>(i) + 1] = k.real();
       kernel_im2[2 * static_cast<std::size_t>(i)] = kernel_im2[2 * static_cast<std::size_t>(i) + 1] = k.imag();
       const double t = wr * rr - wi * ri;
@@ -628,7 +624,6 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
   s.m = o.angle_fft_size;
   s.range_bin_m = d.range_bin_m;
   s.velocity_bin_mps = d.wavelength_m / (2.0 * s.l * d.loop_period_s);
-  s.wavelength_m = d.wavelength_m;
   s.chirp_period_s = d.chirp_period_s;
   s.loop_period_s = d.loop_period_s;
   int slots = 1;
@@ -653,7 +648,6 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
     double dmin = std::numeric_limits<double>::infinity();
     for (std::size_t i = 1; i < x.size(); ++i) dmin = std::min(dmin, x[i] - x[i - 1]);
     if (!(dmin > 0)) return fail(error_kind::invalid_config, cfg.source + ": two azimuth channels share a position");
-    s.az_spacing_m = dmin;
     for (double xi : x) {
       const double q = (xi - x[0]) / dmin;
       const int idx = static_cast<int>(std::lround(q));
@@ -689,16 +683,16 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
     if (g) s.grid.emplace(std::move(*g));
   }
 
-  s.range_win = make_window(o.range_window, s.n);
-  for (float w : s.range_win) s.range_win2.insert(s.range_win2.end(), {w, w});
-  s.doppler_win = make_window(o.doppler_window, s.l);
-  s.rg = gains_of(s.range_win);
-  s.dg = gains_of(s.doppler_win);
+  const std::vector<float> range_win = make_window(o.range_window, s.n);
+  for (float w : range_win) s.range_win2.insert(s.range_win2.end(), {w, w});
+  const std::vector<float> doppler_win = make_window(o.doppler_window, s.l);
+  s.rg = gains_of(range_win);
+  s.dg = gains_of(doppler_win);
   s.dmod.resize(static_cast<std::size_t>(s.l));
   for (int i = 0; i < s.l; ++i) {
     // Multiplying by e^{j2π·(L/2)·l/L} shifts the spectrum by L/2: index L/2 becomes zero Doppler.
     // For even L that is (−1)^l, exactly real (the polar form would leave ~1e-16 imaginary parts).
-    const double w = s.doppler_win[static_cast<std::size_t>(i)];
+    const double w = doppler_win[static_cast<std::size_t>(i)];
     s.dmod[static_cast<std::size_t>(i)] =
         s.l % 2 == 0 ? cfloat(static_cast<float>(i % 2 ? -w : w), 0.0f) : cfloat(std::polar(w, two_pi * s.zd * i / s.l));
   }
@@ -787,7 +781,6 @@ result<frame_processor> frame_processor::create(const radar_config& cfg, const p
   for (int k = 0; k < s.n; ++k) s.range_axis.push_back(k * s.range_bin_m);
   for (int dd = 0; dd < s.l; ++dd) s.velocity_axis.push_back((dd - s.zd) * s.velocity_bin_mps);
 
-  s.kernel.assign(static_cast<std::size_t>(s.n), cfloat{});
   s.kernel_re2.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
   s.kernel_im2.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
   s.ac_sum.assign(2 * static_cast<std::size_t>(s.n), 0.0f);
