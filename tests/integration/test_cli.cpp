@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fake_ollama.hpp"
+#include "fake_openai.hpp"
 
 namespace fs = std::filesystem;
 
@@ -221,6 +222,14 @@ TEST(Cli, LlmBackendAndEndpointsFromTheConfigFile) {
   write(config, R"({"llm": {"backend": "gpt"}})");
   expect_one_clear_line(run_cli(identify + " --llm-config " + config), "llm.backend 'gpt'");
   expect_one_clear_line(run_cli(identify + " --llm-config " + (d / "missing.json").string()), "missing.json");
+  write(config, "[1, 2]");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "not a JSON object");
+  write(config, R"({"llm": {}, "server": {}})");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "unknown key 'server'");
+  write(config, R"({"llm": "ollama"})");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "\"llm\" must be an object");
+  write(config, R"({"llm": {"backend": 3}})");
+  expect_one_clear_line(run_cli(identify + " --llm-config " + config), "llm.backend must be builtin, ollama or openai");
 }
 
 TEST(Cli, KnowledgeBaseCommands) {
@@ -255,4 +264,23 @@ TEST(Cli, KnowledgeBaseCommands) {
   r = run_cli("kb search 'zirconia toughened alumina' --json" + kb);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.out.find("zta.md"), std::string::npos) << r.out;
+}
+
+TEST(Cli, OpenAiEmbedderWithoutAModelUsesTheServedOne) {
+  // The store records the embedding model's name: without --embed-model it is the model the
+  // server lists, and a server that lists none is one clear error that loses nothing.
+  llmaterial::test::fake_openai fake;
+  fake.set_models({"nomic-embed-text-v1.5"});
+  fake.set_route_by_model(true);
+  const fs::path d = workdir() / "openai-embed";
+  fs::create_directories(d);
+  write(d / "note.md", "# Note\n\nPTFE has a relative permittivity of about 2.05.\n");
+  const std::string kb = " --kb " + (d / "kb.sqlite").string() + " --no-builtin-docs --embedder openai --openai-url " +
+                         fake.base_url();
+  auto r = run_cli("kb add " + (d / "note.md").string() + kb);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const auto& q : fake.requests_to("/v1/embeddings")) EXPECT_EQ(q.json["model"], "nomic-embed-text-v1.5");
+  EXPECT_FALSE(fake.requests_to("/v1/embeddings").empty());
+  fake.set_models({});
+  expect_one_clear_line(run_cli("kb list" + kb), "lists no model");
 }

@@ -345,6 +345,21 @@ TEST_F(OpenAiLlm, NoModelConfiguredUsesTheOneTheServerServes) {
   for (const auto& w : r->warnings) warned |= contains(w, "first of the 2") && contains(w, "--model");
   EXPECT_TRUE(warned);
 
+  // Nothing served, or no model list at all: a clear error naming the URL, no chat request.
+  ep.model = "";
+  const auto chats_before = fake.requests_to("/v1/chat/completions").size();
+  fake.set_models({});
+  r = run();
+  ASSERT_FALSE(r);
+  EXPECT_TRUE(contains(r.error(), "/v1/models lists no model")) << r.error();
+  fake.set_models_status(500);
+  r = run();
+  ASSERT_FALSE(r);
+  EXPECT_TRUE(contains(r.error(), "/v1/models")) << r.error();
+  EXPECT_EQ(fake.requests_to("/v1/chat/completions").size(), chats_before);
+  fake.set_models_status(200);
+  fake.set_models({"llama-3.2-3b", "qwen3-8b"});
+
   // A name the server does not serve is its 404, reported with the server's message.
   ep.model = "default";
   r = run();

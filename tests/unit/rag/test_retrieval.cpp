@@ -375,3 +375,32 @@ TEST(FactIndex, BadTargetsAreRefused) {
   EXPECT_FALSE(store.search_facts(reflection_target{std::nan(""), 0.02, 0.02}, 3));
   EXPECT_FALSE(store.search_facts(reflection_target{0.5, 0.02, 0.02}, 0));
 }
+
+TEST(FactIndex, EvidenceSlotsGoToDistinctMaterials) {
+  // Three documents repeating one material must not take every evidence slot from another
+  // material that fits the measurement too.
+  auto emb = make_builtin_embedder();
+  auto store = crowded_store(*emb);
+  chunk_options small;
+  small.target_chars = 300;
+  small.max_chars = 700;
+  for (int i = 0; i < 2; ++i)
+    ASSERT_TRUE(store.add_document(bytes_of("# ZTA " + std::to_string(i) + "\n\nZirconia-toughened alumina has a relative "
+                                            "permittivity of about 14 (range 13 to 15), batch " + std::to_string(i) + ".\n"),
+                                   "zta" + std::to_string(i) + ".md", *emb, false, small));
+  ASSERT_TRUE(store.add_document(bytes_of("# Q\n\nQuartzite has a relative permittivity of about 15.5.\n"), "quartzite.md", *emb,
+                                 false, small));
+  const reflection_target t{fresnel(14.0), 0.02, 0.02};
+  auto facts = store.search_facts(t, 10);
+  ASSERT_TRUE(facts);
+  ASSERT_GE(facts->size(), 4u);
+  for (int i = 0; i < 3; ++i) EXPECT_NE((*facts)[std::size_t(i)].fact_material.find("lumina"), std::string::npos) << i;
+  retrieval_options o;
+  o.k = 6;
+  o.evidence = 2;
+  auto hits = hybrid_search(store, *emb, k_strong_query, t, o);
+  ASSERT_TRUE(hits) << hits.error().message;
+  bool quartzite = false;
+  for (const auto& h : *hits) quartzite |= h.chunk.document == "quartzite.md";
+  EXPECT_TRUE(quartzite);
+}
