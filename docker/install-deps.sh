@@ -18,7 +18,7 @@ test_pkgs=(
   python3 python3-numpy        # side-by-side numpy baseline in the benchmark
   poppler-utils                # pdftotext cross-checks in RAG tests
 )
-runtime_pkgs=(libfftw3-single3 libsqlite3-0 libspdlog1.10 libfmt9 libpoppler-cpp0v5 zlib1g)
+runtime_pkgs=(libfftw3-single3 libsqlite3-0 libspdlog1.10 libfmt9 libpoppler-cpp0v5 zlib1g libboost-system1.74.0)
 
 sudo_cmd=()
 if [ "$(id -u)" -ne 0 ]; then sudo_cmd=(sudo); fi

@@ -12,7 +12,7 @@
 #include <poppler-page.h>
 
 #include "llmaterial/rag/document.hpp"
-#include "sha256.hpp"
+#include "llmaterial/rag/sha256.hpp"
 #include "text_util.hpp"
 
 namespace llmaterial::rag {

@@ -7,7 +7,7 @@
 
 #include "llmaterial/rag/measurement.hpp"
 #include "llmaterial/rag/store.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/llm.hpp"
 
 namespace llmaterial::test {
 
@@ -58,8 +58,8 @@ inline nlohmann::json glass_answer() {
 }
 
 /// An endpoint with test-sized timeouts.
-inline server::llm_endpoint endpoint(const std::string& kind, const std::string& base_url, const std::string& model) {
-  server::llm_endpoint e;
+inline llm::llm_endpoint endpoint(const std::string& kind, const std::string& base_url, const std::string& model) {
+  llm::llm_endpoint e;
   e.kind = kind;
   e.base_url = base_url;
   e.model = model;

@@ -9,13 +9,20 @@
 #include <fstream>
 #include <map>
 
-#include "llmaterial/server/identify.hpp"
-#include "llmaterial/server/json_shapes.hpp"
-#include "llmaterial/server/scene_json.hpp"
+#include "llmaterial/llm/llm.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/identify.hpp"
+#include "llmaterial/sim/scene_json.hpp"
+#include "pipeline_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace llmaterial;
-using namespace llmaterial::server;
+using namespace llmaterial::pipeline;
+using namespace llmaterial::sim;
+using llmaterial::test::file_request;
+using llmaterial::test::calibrate_files;
+using llmaterial::test::identify_files;
 using nlohmann::json;
 
 namespace {
@@ -28,21 +35,20 @@ fs::path fresh_dir(const std::string& name) {
 }
 
 // Simulates `spec` one capture per object, calibrates, and returns requests ready to identify.
-std::vector<std::pair<std::string, identify_request>> prepare(const scene_spec& spec, const fs::path& dir,
-                                                              std::map<std::string, json>* truth = nullptr) {
+std::vector<std::pair<std::string, file_request>> prepare(const scene_spec& spec, const fs::path& dir,
+                                                          std::map<std::string, json>* truth = nullptr) {
   auto ds = write_object_dataset(spec, dir);
   EXPECT_TRUE(ds) << ds.error();
-  capture_request cal_req;
+  file_request cal_req;
   cal_req.capture = dir / "calibration" / "sphere.bin";
   cal_req.cfg = dir / "radar.cfg";
   cal_req.background = dir / "background.bin";
-  auto cal = calibrate(cal_req, 0.063);
-  EXPECT_TRUE(cal) << cal.error().message;
-  EXPECT_TRUE(save_calibration(*cal, dir / "cal.json"));
-  std::vector<std::pair<std::string, identify_request>> out;
+  auto cal = calibrate_files(cal_req, 0.063);
+  EXPECT_TRUE(cal) << cal.error().text();
+  EXPECT_TRUE(write_calibration(*cal, dir / "cal.json"));
+  std::vector<std::pair<std::string, file_request>> out;
   for (const auto& c : ds->captures) {
-    identify_request req;
-    static_cast<capture_request&>(req) = cal_req;
+    file_request req = cal_req;
     req.capture = dir / c.capture;
     req.calibration = dir / "cal.json";
     req.geometry = *geometry_from_text_or_file((dir / c.geometry).string());
@@ -61,19 +67,18 @@ TEST(Identify, PaperPresetAblationWithBuiltinReasoner) {
   std::map<std::string, json> truth;
   auto reqs = prepare(*spec, dir, &truth);
   ASSERT_EQ(reqs.size(), 7u);
-  kb_options ko;
-  ko.db = dir / "kb.sqlite";
-  auto kb = open_knowledge_base(ko);
-  ASSERT_TRUE(kb) << kb.error().message;
+  auto kb = open_knowledge_base(dir / "kb.sqlite", rag::make_builtin_embedder());
+  ASSERT_TRUE(kb) << kb.error().text();
   EXPECT_TRUE(kb->warnings.empty()) << kb->warnings.front();
 
   int with_rag = 0, without_rag = 0;
   for (auto& [name, req] : reqs) {
     SCOPED_TRACE(name);
     const std::string category = truth[name].at("category").get<std::string>();
-    req.rag = true;
-    auto r = identify_with(&*kb, req);
-    ASSERT_TRUE(r) << r.error().message;
+    identify_options with;
+    with.rag = true;
+    auto r = identify_files(req, &*kb, with, builtin_reasoner());
+    ASSERT_TRUE(r) << r.error().text();
     const json& id = r->json.at("identification");
     for (const char* k : {"material", "category", "confidence", "candidates", "reasoning", "citations", "backend", "rag"})
       EXPECT_TRUE(id.contains(k)) << k;
@@ -91,9 +96,10 @@ TEST(Identify, PaperPresetAblationWithBuiltinReasoner) {
     else ADD_FAILURE() << "with RAG: " << id.at("material") << " (" << id.at("category") << "), truth " << category << "\n"
                        << id.at("reasoning").dump(2);
 
-    req.rag = false;
-    auto plain = identify_with(nullptr, req);
-    ASSERT_TRUE(plain) << plain.error().message;
+    identify_options without;
+    without.rag = false;
+    auto plain = identify_files(req, nullptr, without, builtin_reasoner());
+    ASSERT_TRUE(plain) << plain.error().text();
     EXPECT_FALSE(plain->json["identification"]["rag"].get<bool>());
     EXPECT_TRUE(plain->json["identification"]["citations"].empty());
     if (plain->json["identification"]["category"] == category) ++without_rag;
@@ -123,17 +129,16 @@ TEST(Identify, ThickPresetWithBuiltinReasoner) {
   std::map<std::string, json> truth;
   auto reqs = prepare(*spec, dir, &truth);
   ASSERT_EQ(reqs.size(), 8u);
-  kb_options ko;
-  ko.db = dir / "kb.sqlite";
-  auto kb = open_knowledge_base(ko);
-  ASSERT_TRUE(kb) << kb.error().message;
+  auto kb = open_knowledge_base(dir / "kb.sqlite", rag::make_builtin_embedder());
+  ASSERT_TRUE(kb) << kb.error().text();
   int correct = 0;
   std::string misses;
   for (auto& [name, req] : reqs) {
     ASSERT_TRUE(req.geometry && req.geometry->hollow && !*req.geometry->hollow) << name << ": the dataset says it is solid";
-    req.rag = true;
-    auto r = identify_with(&*kb, req);
-    ASSERT_TRUE(r) << r.error().message;
+    identify_options with;
+    with.rag = true;
+    auto r = identify_files(req, &*kb, with, builtin_reasoner());
+    ASSERT_TRUE(r) << r.error().text();
     const json& id = r->json.at("identification");
     if (id.at("category") == truth[name].at("category")) ++correct;
     else misses += name + " -> " + id.at("material").get<std::string>() + " (" + id.at("category").get<std::string>() + "); ";
@@ -157,20 +162,21 @@ TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
   auto reqs = prepare(*spec, dir);
   ASSERT_EQ(reqs.size(), 1u);
   auto& req = reqs[0].second;
-  req.rag = true;
+  identify_options with;
+  with.rag = true;
 
   // The shipped documents are loaded (as for every user): the upload has to reach the reasoner
   // past ~60 long chunks that share the query's vocabulary — through the fact index, since text
   // retrieval alone ranked it 56th. A user's other upload sits beside it.
-  kb_options ko;
-  ko.db = dir / "kb.sqlite";
-  auto kb = open_knowledge_base(ko);
-  ASSERT_TRUE(kb) << kb.error().message;
+  auto kb = open_knowledge_base(dir / "kb.sqlite", rag::make_builtin_embedder());
+  ASSERT_TRUE(kb) << kb.error().text();
   const fs::path other = dir / "plastics.md";
   std::ofstream(other) << "# Plastics\n\nPolytetrafluoroethylene (PTFE), a plastic, has a relative permittivity of about 2.05.\n";
-  ASSERT_TRUE(add_file(*kb, other));
-  auto before = identify_with(&*kb, req);
-  ASSERT_TRUE(before) << before.error().message;
+  auto other_bytes = read_file_bytes(other);
+  ASSERT_TRUE(other_bytes) << other_bytes.error();
+  ASSERT_TRUE(add_document(*kb, *other_bytes, other.filename().string()));
+  auto before = identify_files(req, &*kb, with, builtin_reasoner());
+  ASSERT_TRUE(before) << before.error().text();
   const double eps = before->json["parameters"]["relative_permittivity"].get<double>();
   EXPECT_NEAR(eps, 25.0, 25.0 * 0.15);
   const std::string before_material = before->json["identification"]["material"].get<std::string>();
@@ -181,13 +187,15 @@ TEST(Identify, OpenSetMaterialFromAnUploadedDocument) {
                         "Yttria-stabilised zirconia (ZrO2) is a dense technical ceramic. Its relative permittivity at 60 GHz "
                         "is about 25 (range 23 to 28), with a low loss tangent of about 0.001, so a thick zirconia part "
                         "reflects strongly for a dielectric.\n";
-  auto added = add_file(*kb, doc);
-  ASSERT_TRUE(added) << added.error().message;
-  auto after = identify_with(&*kb, req);
-  ASSERT_TRUE(after) << after.error().message;
+  auto doc_bytes = read_file_bytes(doc);
+  ASSERT_TRUE(doc_bytes) << doc_bytes.error();
+  auto added = add_document(*kb, *doc_bytes, doc.filename().string());
+  ASSERT_TRUE(added) << added.error().text();
+  auto after = identify_files(req, &*kb, with, builtin_reasoner());
+  ASSERT_TRUE(after) << after.error().text();
   const json& id = after->json["identification"];
   std::string retrieved;  // for the failure message: what reached the reasoner, and from which list
-  for (const auto& h : after->hits)
+  for (const auto& h : after->result.hits)
     retrieved += "  chunk " + std::to_string(h.chunk.id) + " " + h.chunk.document + " bm25 #" +
                  std::to_string(h.bm25_rank.value_or(0)) + " vector #" + std::to_string(h.vector_rank.value_or(0)) +
                  " facts #" + std::to_string(h.fact_rank.value_or(0)) + " " + h.fact_material + "\n";
@@ -210,17 +218,19 @@ TEST(Identify, UnreachableLlmFallsBackToBuiltin) {
   ASSERT_TRUE(spec);
   auto reqs = prepare(*spec, dir);
   auto& req = reqs.at(0).second;
-  req.rag = true;
-  req.kb.db = dir / "kb.sqlite";
-  req.llm = "ollama";
-  llm_endpoint e;
+  identify_options with;
+  with.rag = true;
+  auto kb = open_knowledge_base(dir / "kb.sqlite", rag::make_builtin_embedder());
+  ASSERT_TRUE(kb) << kb.error().text();
+  llm::llm_endpoint e;
   e.kind = "ollama";
   e.base_url = "http://127.0.0.1:9";  // discard port: nothing listens
   e.model = "deepseek-r1:14b";
   e.connect_timeout_s = 2;
-  req.llm_config.endpoints = {e};
-  auto r = identify(req);
-  ASSERT_TRUE(r) << r.error().message;
+  llm::llm_settings settings;
+  settings.endpoints = {e};
+  auto r = identify_files(req, &*kb, with, llm::make_reasoner(settings));
+  ASSERT_TRUE(r) << r.error().text();
   const json& id = r->json["identification"];
   EXPECT_EQ(id["backend"], "builtin");
   ASSERT_FALSE(id["warnings"].empty());

@@ -7,17 +7,17 @@
 #include "fake_ollama.hpp"
 #include "llm_fixtures.hpp"
 #include "llmaterial/rag/reasoner.hpp"
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 
 using namespace llmaterial;
 using namespace llmaterial::test;
-using server::llm_settings;
+using llm::llm_settings;
 using nlohmann::json;
 
 namespace {
 
-llm_settings settings_for(const server::llm_endpoint& e) {
+llm_settings settings_for(const llm::llm_endpoint& e) {
   llm_settings s;
   s.endpoints = {e};
   return s;
@@ -32,13 +32,13 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 // Each test gets its own pool so health state never leaks between tests.
 struct OllamaLlm : ::testing::Test {
   fake_ollama fake;
-  server::endpoint_pool pool;
-  server::llm_endpoint ep = endpoint("ollama", fake.base_url(), "qwen3:8b");
+  llm::endpoint_pool pool;
+  llm::llm_endpoint ep = endpoint("ollama", fake.base_url(), "qwen3:8b");
   std::vector<rag::hit> hits = glass_hits();
   rag::measurement m = glass_measurement();
 
   tl::expected<rag::identification, std::string> run(const llm_settings& s, bool rag = true) {
-    return server::llm_identify(pool, s, m, hits, rag);
+    return llm::llm_identify(pool, s, m, hits, rag);
   }
 };
 
@@ -151,7 +151,7 @@ TEST_F(OllamaLlm, WithoutRetrievalThePromptSaysSoAndNoIdsAreAllowed) {
   json a = glass_answer();
   a["cited_chunk_ids"] = json::array();
   fake.push_chat(fake_ollama::answer(a.dump()));
-  auto r = server::llm_identify(pool, settings_for(ep), m, {}, false);
+  auto r = llm::llm_identify(pool, settings_for(ep), m, {}, false);
   ASSERT_TRUE(r) << r.error();
   EXPECT_FALSE(r->rag);
   EXPECT_TRUE(r->citations.empty());
@@ -299,7 +299,7 @@ TEST_F(OllamaLlm, SmallContextDropsTheLowestRankedChunksWithAWarning) {
   EXPECT_FALSE(contains(user, "[chunk 15]"));
   EXPECT_FALSE(contains(user, "[chunk 20]"));
   EXPECT_EQ(reqs[0].json["options"]["num_ctx"], 3000);
-  EXPECT_LE(server::estimate_tokens(user), 3000);
+  EXPECT_LE(llm::estimate_tokens(user), 3000);
 }
 
 TEST_F(OllamaLlm, KeepAliveNumberIsSentAsANumber) {
@@ -312,11 +312,11 @@ TEST_F(OllamaLlm, KeepAliveNumberIsSentAsANumber) {
 
 TEST_F(OllamaLlm, NonStreamedChatIsOneObject) {
   fake.push_chat(fake_ollama::reasoning("trace", "text"));
-  server::chat_request req;
+  llm::chat_request req;
   req.messages = {{"user", "hi"}};
   req.stream = false;
   req.think = true;
-  auto r = server::ollama_chat(ep, req);
+  auto r = llm::ollama_chat(ep, req);
   ASSERT_TRUE(r) << r.error().message;
   EXPECT_EQ(r->content, "text");
   EXPECT_EQ(r->thinking, "trace");
@@ -329,32 +329,32 @@ TEST_F(OllamaLlm, NonStreamedChatIsOneObject) {
 TEST_F(OllamaLlm, UnreachableEndpointFallsBackToBuiltinNamingTheUrl) {
   const std::string url = "http://127.0.0.1:" + std::to_string(closed_port());
   auto dead = endpoint("ollama", url, "qwen3:8b");
-  server::global_llm_pool().reset();
+  llm::global_llm_pool().reset();
   const llm_settings s = settings_for(dead);
   const auto t0 = std::chrono::steady_clock::now();
-  const auto id = server::identify_with_fallback(&s, m, hits, true);
+  const auto id = llm::identify_with_fallback(&s, m, hits, true);
   EXPECT_LT(seconds_since(t0), 3.0);
   EXPECT_EQ(id.backend, "builtin");
   ASSERT_FALSE(id.warnings.empty());
   const std::string& w = id.warnings.back();
   EXPECT_TRUE(contains(w, "fell back to builtin")) << w;
   EXPECT_TRUE(contains(w, "cannot connect to " + url + ": connection refused")) << w;
-  server::global_llm_pool().reset();
+  llm::global_llm_pool().reset();
 }
 
 TEST_F(OllamaLlm, NoSettingsMeansBuiltinWithoutWarnings) {
-  const auto a = server::identify_with_fallback(nullptr, m, hits, true);
+  const auto a = llm::identify_with_fallback(nullptr, m, hits, true);
   const auto b = rag::builtin_identify(m, hits, true);
   EXPECT_EQ(a.backend, "builtin");
   EXPECT_EQ(a.material, b.material);
   EXPECT_EQ(a.warnings, b.warnings);
   llm_settings empty;
-  EXPECT_EQ(server::identify_with_fallback(&empty, m, hits, true).backend, "builtin");
+  EXPECT_EQ(llm::identify_with_fallback(&empty, m, hits, true).backend, "builtin");
 }
 
 TEST_F(OllamaLlm, EmbedderSendsABatchAndNormalises) {
   auto emb_ep = endpoint("ollama", fake.base_url(), "nomic-embed-text");
-  auto emb = server::make_ollama_embedder(emb_ep);
+  auto emb = llm::make_ollama_embedder(emb_ep);
   EXPECT_EQ(emb->model(), "ollama:nomic-embed-text");
   const std::vector<std::string> texts = {"soda-lime glass", "PTFE", "aluminium plate"};
   auto v = emb->embed(texts);
@@ -376,7 +376,7 @@ TEST_F(OllamaLlm, EmbedderSendsABatchAndNormalises) {
 
 TEST_F(OllamaLlm, EmbedderDimensionIsProbedWhenAskedFirst) {
   fake.set_embed_dimension(16);
-  auto emb = server::make_ollama_embedder(endpoint("ollama", fake.base_url(), "nomic-embed-text"));
+  auto emb = llm::make_ollama_embedder(endpoint("ollama", fake.base_url(), "nomic-embed-text"));
   EXPECT_EQ(emb->dimension(), 16);
   EXPECT_EQ(fake.requests_to("/api/embed").size(), 1u);
   EXPECT_EQ(emb->dimension(), 16);
@@ -384,7 +384,7 @@ TEST_F(OllamaLlm, EmbedderDimensionIsProbedWhenAskedFirst) {
 }
 
 TEST_F(OllamaLlm, EmbedderErrorsAreBackendErrorsNamingTheServer) {
-  auto emb = server::make_ollama_embedder(endpoint("ollama", fake.base_url(), "missing-embedder"));
+  auto emb = llm::make_ollama_embedder(endpoint("ollama", fake.base_url(), "missing-embedder"));
   const std::vector<std::string> texts = {"x"};
   auto v = emb->embed(texts);
   ASSERT_FALSE(v);
@@ -392,7 +392,7 @@ TEST_F(OllamaLlm, EmbedderErrorsAreBackendErrorsNamingTheServer) {
   EXPECT_TRUE(contains(v.error().message, fake.base_url())) << v.error().message;
   EXPECT_TRUE(contains(v.error().message, "HTTP 404")) << v.error().message;
 
-  auto dead = server::make_ollama_embedder(
+  auto dead = llm::make_ollama_embedder(
       endpoint("ollama", "http://127.0.0.1:" + std::to_string(closed_port()), "nomic-embed-text"));
   auto d = dead->embed(texts);
   ASSERT_FALSE(d);
@@ -402,29 +402,29 @@ TEST_F(OllamaLlm, EmbedderErrorsAreBackendErrorsNamingTheServer) {
 }
 
 TEST(HttpClient, UrlsAreParsedAndHttpsIsRefused) {
-  auto u = server::parse_http_url("http://gpu-node-3:8000/v1/");
+  auto u = llm::parse_http_url("http://gpu-node-3:8000/v1/");
   ASSERT_TRUE(u) << u.error();
   EXPECT_EQ(u->host, "gpu-node-3");
   EXPECT_EQ(u->port, "8000");
   EXPECT_EQ(u->prefix, "/v1");
-  auto v6 = server::parse_http_url("http://[::1]:11434");
+  auto v6 = llm::parse_http_url("http://[::1]:11434");
   ASSERT_TRUE(v6);
   EXPECT_EQ(v6->host, "::1");
-  EXPECT_EQ(server::parse_http_url("http://localhost")->port, "80");
-  auto s = server::parse_http_url("https://api.openai.com/v1");
+  EXPECT_EQ(llm::parse_http_url("http://localhost")->port, "80");
+  auto s = llm::parse_http_url("https://api.openai.com/v1");
   ASSERT_FALSE(s);
   EXPECT_TRUE(contains(s.error(), "only http:// is supported")) << s.error();
-  EXPECT_FALSE(server::parse_http_url("localhost:11434"));
-  EXPECT_FALSE(server::parse_http_url("http://host:99999"));
+  EXPECT_FALSE(llm::parse_http_url("localhost:11434"));
+  EXPECT_FALSE(llm::parse_http_url("http://host:99999"));
 }
 
 TEST(HttpClient, ConnectionRefusedSaysWhere) {
   const std::string port = std::to_string(closed_port());
-  server::http_request req;
+  llm::http_request req;
   req.url = "http://127.0.0.1:" + port + "/api/tags";
-  auto r = server::http_fetch(req);
+  auto r = llm::http_fetch(req);
   ASSERT_FALSE(r);
-  EXPECT_EQ(r.error().what, server::http_error::kind::connect);
+  EXPECT_EQ(r.error().what, llm::http_error::kind::connect);
   EXPECT_EQ(r.error().message, "cannot connect to http://127.0.0.1:" + port + ": connection refused");
 }
 
@@ -437,13 +437,13 @@ TEST(HttpClient, StreamsChunkedBodiesPieceByPiece) {
     }
     w.end_chunked();
   });
-  server::http_request req;
+  llm::http_request req;
   req.method = "POST";
   req.url = srv.base_url() + "/stream";
   req.body = "{}";
   std::string all;
   int pieces = 0;
-  auto r = server::http_fetch(req, [&](std::string_view p) {
+  auto r = llm::http_fetch(req, [&](std::string_view p) {
     all += p;
     ++pieces;
     return true;
@@ -460,10 +460,10 @@ TEST(HttpClient, ErrorBodiesAreCollectedEvenWithASink) {
   fake_http_server srv([](const recorded_request&, response_writer& w) {
     w.send(500, "application/json", R"({"error":"boom"})");
   });
-  server::http_request req;
+  llm::http_request req;
   req.url = srv.base_url() + "/x";
   bool called = false;
-  auto r = server::http_fetch(req, [&](std::string_view) { return called = true; });
+  auto r = llm::http_fetch(req, [&](std::string_view) { return called = true; });
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 500);
   EXPECT_EQ(r->body, R"({"error":"boom"})");
@@ -473,7 +473,7 @@ TEST(HttpClient, ErrorBodiesAreCollectedEvenWithASink) {
 TEST(HttpClient, NdjsonSplitterHandlesArbitraryBoundaries) {
   const std::string wire = "{\"a\":1}\n\n{\"b\":\"x\\ny\"}\r\n{\"c\":3}";
   for (std::size_t step = 1; step <= wire.size(); ++step) {
-    server::ndjson_splitter sp;
+    llm::ndjson_splitter sp;
     std::vector<std::string> lines;
     for (std::size_t i = 0; i < wire.size(); i += step)
       sp.feed(std::string_view(wire).substr(i, step), [&](std::string_view l) { lines.emplace_back(l); });

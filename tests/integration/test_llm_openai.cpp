@@ -6,11 +6,11 @@
 
 #include "fake_openai.hpp"
 #include "llm_fixtures.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/llm.hpp"
 
 using namespace llmaterial;
 using namespace llmaterial::test;
-using server::llm_settings;
+using llm::llm_settings;
 using nlohmann::json;
 
 namespace {
@@ -23,21 +23,21 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 struct OpenAiLlm : ::testing::Test {
   fake_openai fake;
-  server::endpoint_pool pool;
-  server::llm_endpoint ep = endpoint("openai", fake.base_url(), "qwen3-8b");
+  llm::endpoint_pool pool;
+  llm::llm_endpoint ep = endpoint("openai", fake.base_url(), "qwen3-8b");
   std::vector<rag::hit> hits = glass_hits();
   rag::measurement m = glass_measurement();
 
   tl::expected<rag::identification, std::string> run() {
     llm_settings s;
     s.endpoints = {ep};
-    return server::llm_identify(pool, s, m, hits, true);
+    return llm::llm_identify(pool, s, m, hits, true);
   }
-  tl::expected<server::chat_result, server::llm_error> one_chat(bool stream = true) {
-    server::chat_request req;
+  tl::expected<llm::chat_result, llm::llm_error> one_chat(bool stream = true) {
+    llm::chat_request req;
     req.messages = {{"system", "s"}, {"user", "u"}};
     req.stream = stream;
-    return server::openai_chat(ep, req);
+    return llm::openai_chat(ep, req);
   }
 };
 
@@ -180,7 +180,7 @@ TEST_F(OpenAiLlm, EveryErrorShapeGivesItsMessage) {
     EXPECT_TRUE(contains(r.error().message, s.expect)) << r.error().message;
     EXPECT_TRUE(contains(r.error().message, fake.base_url() + "/v1/chat/completions")) << r.error().message;
   }
-  EXPECT_EQ(server::error_body_message(R"({"detail":[{"loc":["body","model"],"msg":"field required"}]})"),
+  EXPECT_EQ(llm::error_body_message(R"({"detail":[{"loc":["body","model"],"msg":"field required"}]})"),
             "field required at [\"body\",\"model\"]");
 }
 
@@ -199,7 +199,7 @@ TEST_F(OpenAiLlm, MidStreamErrorDataEvent) {
   fake.push_chat(s);
   auto r = one_chat();
   ASSERT_FALSE(r);
-  EXPECT_EQ(r.error().what, server::llm_error::kind::server);
+  EXPECT_EQ(r.error().what, llm::llm_error::kind::server);
   EXPECT_TRUE(contains(r.error().message, "error mid-stream"));
   EXPECT_TRUE(contains(r.error().message, "had an error while processing"));
 }
@@ -252,7 +252,7 @@ TEST_F(OpenAiLlm, TotalTimeoutAcrossBothPasses) {
 
 TEST_F(OpenAiLlm, EmbeddingsAreMatchedByIndex) {
   fake.set_embed_reversed(true);
-  auto emb = server::make_openai_embedder(ep);
+  auto emb = llm::make_openai_embedder(ep);
   EXPECT_EQ(emb->model(), "openai:qwen3-8b");
   const std::vector<std::string> texts = {"glass", "metal plate", "wood"};
   auto v = emb->embed(texts);
@@ -274,7 +274,7 @@ TEST(SseParser, CommentsMultiLineDataAndArbitraryBoundaries) {
       ": keep-alive\n\ndata: {\"a\":1}\n\ndata:{\"b\":2}\r\n\r\nevent: error\ndata: {\"c\":\ndata: 3}\n\n"
       "id: 7\nretry: 10\ndata: [DONE]\n\n";
   for (std::size_t step = 1; step <= wire.size(); ++step) {
-    server::sse_parser p;
+    llm::sse_parser p;
     std::vector<std::pair<std::string, bool>> ev;
     int comments = 0;
     const auto on = [&](std::string_view d, bool e) { ev.emplace_back(std::string(d), e); };
@@ -293,7 +293,7 @@ TEST(SseParser, CommentsMultiLineDataAndArbitraryBoundaries) {
 }
 
 TEST(SseParser, LastEventWithoutBlankLineIsFlushed) {
-  server::sse_parser p;
+  llm::sse_parser p;
   std::vector<std::string> ev;
   const auto on = [&](std::string_view d, bool) { ev.emplace_back(d); };
   p.feed("data: [DONE]", on);
@@ -304,19 +304,19 @@ TEST(SseParser, LastEventWithoutBlankLineIsFlushed) {
 }
 
 TEST(AnswerParsing, ThinkTagVariants) {
-  EXPECT_EQ(server::split_think_tags("<think>a</think>b").first, "b");
-  EXPECT_EQ(server::split_think_tags("<think>a</think>b").second, "a");
+  EXPECT_EQ(llm::split_think_tags("<think>a</think>b").first, "b");
+  EXPECT_EQ(llm::split_think_tags("<think>a</think>b").second, "a");
   // The template opened <think> in the prompt: only the closing tag arrives.
-  EXPECT_EQ(server::split_think_tags("a</think>b").second, "a");
-  EXPECT_EQ(server::split_think_tags("a</think>b").first, "b");
+  EXPECT_EQ(llm::split_think_tags("a</think>b").second, "a");
+  EXPECT_EQ(llm::split_think_tags("a</think>b").first, "b");
   // Cut off while thinking.
-  EXPECT_EQ(server::split_think_tags("x<think>still going").first, "x");
-  EXPECT_EQ(server::split_think_tags("x<think>still going").second, "still going");
-  EXPECT_FALSE(server::parse_answer_json("<think>{}</think>no json here"));
-  auto bad = server::parse_answer_json("{\"a\": }");
+  EXPECT_EQ(llm::split_think_tags("x<think>still going").first, "x");
+  EXPECT_EQ(llm::split_think_tags("x<think>still going").second, "still going");
+  EXPECT_FALSE(llm::parse_answer_json("<think>{}</think>no json here"));
+  auto bad = llm::parse_answer_json("{\"a\": }");
   ASSERT_FALSE(bad);
   EXPECT_TRUE(contains(bad.error(), "not valid JSON")) << bad.error();
-  EXPECT_EQ(*server::parse_answer_json("Sure! {\"a\": 1} Hope that helps."), json({{"a", 1}}));
+  EXPECT_EQ(*llm::parse_answer_json("Sure! {\"a\": 1} Hope that helps."), json({{"a", 1}}));
 }
 
 TEST_F(OpenAiLlm, NoModelConfiguredUsesTheOneTheServerServes) {

@@ -8,11 +8,11 @@
 #include "fake_ollama.hpp"
 #include "fake_openai.hpp"
 #include "llm_fixtures.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/llm.hpp"
 
 using namespace llmaterial;
 using namespace llmaterial::test;
-using server::llm_settings;
+using llm::llm_settings;
 
 namespace {
 
@@ -30,7 +30,7 @@ void script_success(fake_ollama& f) {
 }
 
 struct LlmPool : ::testing::Test {
-  server::endpoint_pool pool;
+  llm::endpoint_pool pool;
   rag::measurement m = glass_measurement();
   std::vector<rag::hit> hits = glass_hits();
 };
@@ -45,7 +45,7 @@ TEST_F(LlmPool, DeadFirstEndpointIsSkippedAfterItFailed) {
   s.unhealthy_for_s = 60;
 
   script_success(live);
-  auto r = server::llm_identify(pool, s, m, hits, true);
+  auto r = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_TRUE(r) << r.error();
   EXPECT_EQ(r->backend, "ollama");
   ASSERT_FALSE(r->warnings.empty());
@@ -56,7 +56,7 @@ TEST_F(LlmPool, DeadFirstEndpointIsSkippedAfterItFailed) {
 
   // Second call: the dead endpoint is not even tried.
   script_success(live);
-  auto again = server::llm_identify(pool, s, m, hits, true);
+  auto again = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_TRUE(again) << again.error();
   ASSERT_FALSE(again->warnings.empty());
   EXPECT_TRUE(contains(again->warnings[0], "skipped, unhealthy for another")) << again->warnings[0];
@@ -71,20 +71,20 @@ TEST_F(LlmPool, CooledDownEndpointIsHealthCheckedBeforeUse) {
   busy.status = 503;
   busy.error_body = R"({"error":"server busy, please try again.  maximum pending requests exceeded"})";
   node.push_chat(busy);
-  auto r = server::llm_identify(pool, s, m, hits, true);
+  auto r = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_FALSE(r);
   EXPECT_TRUE(contains(r.error(), "HTTP 503")) << r.error();
   EXPECT_FALSE(pool.healthy(s.endpoints[0]));
 
   // Within the cooldown: no request reaches the node.
-  auto skipped = server::llm_identify(pool, s, m, hits, true);
+  auto skipped = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_FALSE(skipped);
   EXPECT_TRUE(contains(skipped.error(), "skipped")) << skipped.error();
   EXPECT_EQ(node.requests().size(), 1u);
 
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   script_success(node);
-  auto ok = server::llm_identify(pool, s, m, hits, true);
+  auto ok = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_TRUE(ok) << ok.error();
   EXPECT_EQ(node.requests_to("/api/tags").size(), 1u);
   EXPECT_TRUE(pool.healthy(s.endpoints[0]));
@@ -93,7 +93,7 @@ TEST_F(LlmPool, CooledDownEndpointIsHealthCheckedBeforeUse) {
 TEST_F(LlmPool, FailingHealthCheckKeepsTheEndpointOut) {
   fake_ollama node;
   node.set_tags_status(503);
-  server::llm_endpoint e = endpoint("ollama", node.base_url(), "qwen3:8b");
+  llm::llm_endpoint e = endpoint("ollama", node.base_url(), "qwen3:8b");
   pool.mark_failed(e, "earlier failure", 0);
   std::vector<std::string> skipped;
   const auto order = pool.order({e}, 30, &skipped);
@@ -105,23 +105,23 @@ TEST_F(LlmPool, FailingHealthCheckKeepsTheEndpointOut) {
 
 TEST_F(LlmPool, HealthChecksSpeakEachApi) {
   fake_ollama o;
-  EXPECT_TRUE(server::check_health(endpoint("ollama", o.base_url(), "qwen3:8b")));
-  EXPECT_TRUE(server::check_health(endpoint("ollama", o.base_url(), "nomic-embed-text")));  // :latest
-  auto missing = server::check_health(endpoint("ollama", o.base_url(), "mistral"));
+  EXPECT_TRUE(llm::check_health(endpoint("ollama", o.base_url(), "qwen3:8b")));
+  EXPECT_TRUE(llm::check_health(endpoint("ollama", o.base_url(), "nomic-embed-text")));  // :latest
+  auto missing = llm::check_health(endpoint("ollama", o.base_url(), "mistral"));
   ASSERT_FALSE(missing);
   EXPECT_TRUE(contains(missing.error().message, "model 'mistral' is not installed")) << missing.error().message;
 
   fake_openai v;
-  EXPECT_TRUE(server::check_health(endpoint("openai", v.base_url(), "anything")));
+  EXPECT_TRUE(llm::check_health(endpoint("openai", v.base_url(), "anything")));
   EXPECT_EQ(v.requests_to("/v1/models").size(), 1u);
   v.set_models_status(503);
-  auto loading = server::check_health(endpoint("openai", v.base_url(), "anything"));
+  auto loading = llm::check_health(endpoint("openai", v.base_url(), "anything"));
   ASSERT_FALSE(loading);
   EXPECT_TRUE(contains(loading.error().message, "Loading model")) << loading.error().message;
 
-  auto dead = server::check_health(endpoint("openai", dead_url(), "x"));
+  auto dead = llm::check_health(endpoint("openai", dead_url(), "x"));
   ASSERT_FALSE(dead);
-  EXPECT_EQ(dead.error().what, server::llm_error::kind::unreachable);
+  EXPECT_EQ(dead.error().what, llm::llm_error::kind::unreachable);
 }
 
 TEST_F(LlmPool, AllFailingNamesEveryEndpointAndWhy) {
@@ -134,19 +134,19 @@ TEST_F(LlmPool, AllFailingNamesEveryEndpointAndWhy) {
   llm_settings s;
   s.endpoints = {endpoint("ollama", dead, "qwen3:8b"), endpoint("openai", loading.base_url(), "qwen3-8b")};
   const auto t0 = std::chrono::steady_clock::now();
-  auto r = server::llm_identify(pool, s, m, hits, true);
+  auto r = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_FALSE(r);
   EXPECT_LT(seconds_since(t0), 3.0);
   EXPECT_TRUE(contains(r.error(), "ollama at " + dead + " (model qwen3:8b): cannot connect")) << r.error();
   EXPECT_TRUE(contains(r.error(), "openai at " + loading.base_url() + " (model qwen3-8b)")) << r.error();
   EXPECT_TRUE(contains(r.error(), "Loading model")) << r.error();
 
-  const auto id = server::identify_with_fallback(&s, m, hits, true);  // global pool: fresh endpoints
+  const auto id = llm::identify_with_fallback(&s, m, hits, true);  // global pool: fresh endpoints
   EXPECT_EQ(id.backend, "builtin");
   ASSERT_FALSE(id.warnings.empty());
   EXPECT_TRUE(contains(id.warnings.back(), "fell back to builtin")) << id.warnings.back();
   EXPECT_TRUE(contains(id.warnings.back(), dead)) << id.warnings.back();
-  server::global_llm_pool().reset();
+  llm::global_llm_pool().reset();
 }
 
 TEST_F(LlmPool, MixedKindsFallThroughToTheOpenAiServer) {
@@ -157,7 +157,7 @@ TEST_F(LlmPool, MixedKindsFallThroughToTheOpenAiServer) {
   vllm.push_chat(fake_openai::answer(glass_answer().dump()));
   llm_settings s;
   s.endpoints = {endpoint("ollama", ollama.base_url(), "qwen3:8b"), endpoint("openai", vllm.base_url(), "qwen3-8b")};
-  auto r = server::llm_identify(pool, s, m, hits, true);
+  auto r = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_TRUE(r) << r.error();
   EXPECT_EQ(r->backend, "openai");
   EXPECT_TRUE(contains(r->warnings[0], "HTTP 404")) << r->warnings[0];
@@ -177,7 +177,7 @@ TEST_F(LlmPool, ConcurrentCallsShareThePoolSafely) {
   for (int i = 0; i < 8; ++i)
     threads.emplace_back([&] {
       for (int k = 0; k < 3; ++k)
-        if (auto r = server::llm_identify(pool, s, m, hits, true); r && r->material == "soda-lime glass") ++ok;
+        if (auto r = llm::llm_identify(pool, s, m, hits, true); r && r->material == "soda-lime glass") ++ok;
     });
   for (auto& t : threads) t.join();
   EXPECT_EQ(ok.load(), 24);
@@ -188,11 +188,11 @@ TEST_F(LlmPool, ConcurrentCallsShareThePoolSafely) {
 TEST_F(LlmPool, UnknownKindIsAnErrorNotACrash) {
   llm_settings s;
   s.endpoints = {endpoint("anthropic", "http://127.0.0.1:1", "x")};
-  auto r = server::llm_identify(pool, s, m, hits, true);
+  auto r = llm::llm_identify(pool, s, m, hits, true);
   ASSERT_FALSE(r);
   EXPECT_TRUE(contains(r.error(), "unknown LLM kind 'anthropic'")) << r.error();
   llm_settings none;
-  EXPECT_FALSE(server::llm_identify(pool, none, m, hits, true));
+  EXPECT_FALSE(llm::llm_identify(pool, none, m, hits, true));
 }
 
 TEST(LlmSettings, ReadsAPoolFromConfigAndNamesMistakes) {
@@ -203,7 +203,7 @@ TEST(LlmSettings, ReadsAPoolFromConfigAndNamesMistakes) {
       {"kind": "ollama", "url": "http://127.0.0.1:11434", "model": "qwen3:8b", "keep_alive": -1, "think": false}
     ],
     "max_retries_invalid": 2, "unhealthy_for_s": 10})");
-  auto s = server::llm_settings_from_json(j);
+  auto s = llm::llm_settings_from_json(j);
   ASSERT_TRUE(s) << s.error();
   ASSERT_EQ(s->endpoints.size(), 2u);
   EXPECT_EQ(s->endpoints[0].num_ctx, 32768);
@@ -212,10 +212,10 @@ TEST(LlmSettings, ReadsAPoolFromConfigAndNamesMistakes) {
   EXPECT_EQ(s->endpoints[1].keep_alive, "-1");
   EXPECT_FALSE(s->endpoints[1].think);
   EXPECT_EQ(s->max_retries_invalid, 2);
-  EXPECT_EQ(server::to_json(*s)["endpoints"][0]["api_key"], "***");
+  EXPECT_EQ(llm::to_json(*s)["endpoints"][0]["api_key"], "***");
 
   const auto err = [](const char* text) {
-    auto r = server::llm_settings_from_json(nlohmann::json::parse(text));
+    auto r = llm::llm_settings_from_json(nlohmann::json::parse(text));
     return r ? std::string("(accepted)") : r.error();
   };
   EXPECT_EQ(err(R"({"kind":"ollama","base_url":"http://h:1","modle":"x"})"), "unknown key 'modle' in llm");

@@ -10,14 +10,19 @@
 
 #include <unistd.h>
 
-#include "llmaterial/server/files.hpp"
-#include "llmaterial/server/json_shapes.hpp"
-#include "llmaterial/server/pipeline.hpp"
-#include "llmaterial/server/scene_json.hpp"
+#include "llmaterial/pipeline/analyze.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/sim/scene_json.hpp"
+#include "pipeline_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace llmaterial;
-using namespace llmaterial::server;
+using namespace llmaterial::pipeline;
+using namespace llmaterial::sim;
+using llmaterial::test::file_request;
+using llmaterial::test::analyze_files;
+using llmaterial::test::calibrate_files;
 using nlohmann::json;
 
 namespace {
@@ -55,27 +60,26 @@ dataset_run run_preset(const std::string& preset, const layout_case& lc) {
   EXPECT_TRUE(ds) << ds.error();
   run.summary = *ds;
 
-  capture_request cal_req;
+  file_request cal_req;
   cal_req.capture = run.dir / "calibration" / "sphere.bin";
   cal_req.cfg = run.dir / "radar.cfg";
   cal_req.background = run.dir / "background.bin";
-  if (lc.lanes == dsp::lane_layout::delaned) cal_req.layout.lanes = dsp::lane_layout::delaned;
-  auto cal = calibrate(cal_req, 0.063);
-  EXPECT_TRUE(cal) << cal.error().message;
+  if (lc.lanes == dsp::lane_layout::delaned) cal_req.measure.layout.lanes = dsp::lane_layout::delaned;
+  auto cal = calibrate_files(cal_req, 0.063);
+  EXPECT_TRUE(cal) << cal.error().text();
   run.cal = *cal;
   const fs::path cal_path = run.dir / "calibration.json";
-  EXPECT_TRUE(save_calibration(*cal, cal_path));
+  EXPECT_TRUE(write_calibration(*cal, cal_path));
 
   for (const auto& c : ds->captures) {
-    analyze_request req;
-    static_cast<capture_request&>(req) = cal_req;
+    file_request req = cal_req;
     req.capture = run.dir / c.capture;
     req.calibration = cal_path;
     auto g = geometry_from_text_or_file((run.dir / c.geometry).string());
     EXPECT_TRUE(g) << g.error();
     req.geometry = *g;
-    auto a = analyze(req);
-    EXPECT_TRUE(a) << c.name << ": " << a.error().message;
+    auto a = analyze_files(req);
+    EXPECT_TRUE(a) << c.name << ": " << a.error().text();
     if (a) run.results.emplace(c.name, std::move(*a));
   }
   return run;
@@ -97,20 +101,21 @@ TEST_P(ThickDielectrics, MeetsAccuracyTargets) {
   ASSERT_EQ(run.results.size(), run.summary.captures.size());
   for (const auto& [name, a] : run.results) {
     SCOPED_TRACE(name);
-    const json& p = a.json.at("parameters");
+    const json aj = analysis_to_json(a);
+    const json& p = aj.at("parameters");
     EXPECT_NEAR(p.at("range_m").get<double>(), truth_of(run, name, "range_m"), 0.01);
     EXPECT_NEAR(p.at("angle_deg").get<double>(), truth_of(run, name, "angle_deg"), 1.0);
     ASSERT_TRUE(p.at("rcs_m2").is_number());
     const double rcs_db = 10 * std::log10(p.at("rcs_m2").get<double>() / truth_of(run, name, "rcs_m2"));
     EXPECT_LT(std::fabs(rcs_db), 1.0) << "RCS off by " << rcs_db << " dB";
-    ASSERT_TRUE(p.at("relative_permittivity").is_number()) << a.json.dump(2);
+    ASSERT_TRUE(p.at("relative_permittivity").is_number()) << aj.dump(2);
     const double eps = p.at("relative_permittivity").get<double>();
     const double eps_true = truth_of(run, name, "relative_permittivity");
     EXPECT_NEAR(eps / eps_true, 1.0, 0.15) << "eps " << eps << " truth " << eps_true;
-    EXPECT_EQ(a.json.at("flags").at("normalization"), "geometry");
-    EXPECT_FALSE(a.json.at("flags").at("conductor_like").get<bool>());
+    EXPECT_EQ(aj.at("flags").at("normalization"), "geometry");
+    EXPECT_FALSE(aj.at("flags").at("conductor_like").get<bool>());
     // The 68 % interval must be an interval around the value.
-    const json& iv = a.json.at("uncertainty").at("relative_permittivity");
+    const json& iv = aj.at("uncertainty").at("relative_permittivity");
     EXPECT_LE(iv.at(0).get<double>(), eps);
     if (iv.at(1).is_number()) {
       EXPECT_GE(iv.at(1).get<double>(), eps);
@@ -153,33 +158,33 @@ TEST_P(BoresightPlates, TruthInsideTheIntervalAndEpsAccurate) {
   ASSERT_TRUE(spec) << spec.error();
   auto ds = write_dataset(*spec, dir);
   ASSERT_TRUE(ds) << ds.error();
-  capture_request cal_req;
+  file_request cal_req;
   cal_req.capture = dir / "calibration" / "sphere.bin";
   cal_req.cfg = dir / "radar.cfg";
   cal_req.background = dir / "background.bin";
-  auto cal = calibrate(cal_req, 0.063);
-  ASSERT_TRUE(cal) << cal.error().message;
-  ASSERT_TRUE(save_calibration(*cal, dir / "cal.json"));
-  analyze_request req;
-  static_cast<capture_request&>(req) = cal_req;
+  auto cal = calibrate_files(cal_req, 0.063);
+  ASSERT_TRUE(cal) << cal.error().text();
+  ASSERT_TRUE(write_calibration(*cal, dir / "cal.json"));
+  file_request req = cal_req;
   req.capture = dir / "capture.bin";
   req.calibration = dir / "cal.json";
   auto g = geometry_from_text_or_file((dir / "geometry.json").string());
   ASSERT_TRUE(g) << g.error();
   req.geometry = *g;
-  auto a = analyze(req);
-  ASSERT_TRUE(a) << a.error().message;
+  auto a = analyze_files(req);
+  ASSERT_TRUE(a) << a.error().text();
+  const json aj = analysis_to_json(*a);
   const json truth = json::parse(std::ifstream(dir / "truth.json"));
-  const json& p = a->json.at("parameters");
+  const json& p = aj.at("parameters");
   const double gamma_true = truth.at("fresnel_coefficient").get<double>();
-  const json& iv = a->json.at("uncertainty").at("fresnel_coefficient");
-  EXPECT_LE(iv.at(0).get<double>(), gamma_true) << a->json.dump(2);
-  EXPECT_GE(iv.at(1).get<double>(), gamma_true) << a->json.dump(2);
+  const json& iv = aj.at("uncertainty").at("fresnel_coefficient");
+  EXPECT_LE(iv.at(0).get<double>(), gamma_true) << aj.dump(2);
+  EXPECT_GE(iv.at(1).get<double>(), gamma_true) << aj.dump(2);
   if (pc.eps_within_15_percent) {
     ASSERT_TRUE(p.at("relative_permittivity").is_number());
     const double eps_true = truth.at("apparent_permittivity").get<double>();
     EXPECT_NEAR(p.at("relative_permittivity").get<double>() / eps_true, 1.0, 0.15);
-    const double pec_db = 10 * std::log10(a->json.at("capture").at("sigma_pec_m2").get<double>() /
+    const double pec_db = 10 * std::log10(aj.at("capture").at("sigma_pec_m2").get<double>() /
                                           truth.at("sigma_pec_m2").get<double>());
     EXPECT_LT(std::fabs(pec_db), 0.5) << "σ_PEC off by " << pec_db << " dB";
   }
@@ -199,13 +204,14 @@ TEST(PaperPreset, MetalsAreConductorLikeAndGeometryHolds) {
   ASSERT_EQ(run.results.size(), 7u);
   for (const auto& [name, a] : run.results) {
     SCOPED_TRACE(name);
-    const json& p = a.json.at("parameters");
+    const json aj = analysis_to_json(a);
+    const json& p = aj.at("parameters");
     EXPECT_NEAR(p.at("range_m").get<double>(), truth_of(run, name, "range_m"), 0.01);
     EXPECT_NEAR(p.at("angle_deg").get<double>(), truth_of(run, name, "angle_deg"), 1.0);
     const double rcs_db = 10 * std::log10(p.at("rcs_m2").get<double>() / truth_of(run, name, "rcs_m2"));
     EXPECT_LT(std::fabs(rcs_db), 1.0) << "RCS off by " << rcs_db << " dB";
     const bool metal = name.rfind("metal", 0) == 0;
-    EXPECT_EQ(a.json.at("flags").at("conductor_like").get<bool>(), metal);
+    EXPECT_EQ(aj.at("flags").at("conductor_like").get<bool>(), metal);
     EXPECT_EQ(p.at("relative_permittivity").is_null(), metal);
   }
 }
@@ -213,34 +219,36 @@ TEST(PaperPreset, MetalsAreConductorLikeAndGeometryHolds) {
 TEST(RealCaptures, MmrobotPeakAtOnePointEightSix) {
   const fs::path real = fs::path(LLMATERIAL_SHARED_DIR) / "data" / "real";
   if (!fs::exists(real / "mmrobot_iwr1443_static_50frames.bin")) GTEST_SKIP() << "no real captures in " << real;
-  analyze_request req;
+  file_request req;
   req.capture = real / "mmrobot_iwr1443_static_50frames.bin";
   req.cfg = real / "mmrobot_iwr1443.cfg";
-  req.layout.auto_detect = true;
-  auto a = analyze(req);
-  ASSERT_TRUE(a) << a.error().message;
+  req.measure.layout.auto_detect = true;
+  auto a = analyze_files(req);
+  ASSERT_TRUE(a) << a.error().text();
+  const json aj = analysis_to_json(*a);
   // README: strongest return at range bin 19 = 1.86 m (0.0976 m per bin).
-  EXPECT_NEAR(a->json["parameters"]["range_m"].get<double>(), 1.86, 0.05);
-  EXPECT_EQ(a->json["capture"]["layout"]["name"], "raw/i-first/2-lane/interleaved");
-  EXPECT_TRUE(a->json["capture"]["layout_detection"]["confident"].get<bool>());
-  EXPECT_EQ(a->json["capture"]["frames"], 50);
-  EXPECT_FALSE(a->json["flags"]["calibrated"].get<bool>());
-  EXPECT_TRUE(a->json["parameters"]["rcs_m2"].is_null());
+  EXPECT_NEAR(aj["parameters"]["range_m"].get<double>(), 1.86, 0.05);
+  EXPECT_EQ(aj["capture"]["layout"]["name"], "raw/i-first/2-lane/interleaved");
+  EXPECT_TRUE(aj["capture"]["layout_detection"]["confident"].get<bool>());
+  EXPECT_EQ(aj["capture"]["frames"], 50);
+  EXPECT_FALSE(aj["flags"]["calibrated"].get<bool>());
+  EXPECT_TRUE(aj["parameters"]["rcs_m2"].is_null());
 }
 
 TEST(RealCaptures, Awr16xxTruncatedTailIsReported) {
   const fs::path real = fs::path(LLMATERIAL_SHARED_DIR) / "data" / "real";
   if (!fs::exists(real / "uw_awr16xx_static_8frames.bin")) GTEST_SKIP() << "no real captures in " << real;
-  analyze_request req;
+  file_request req;
   req.capture = real / "uw_awr16xx_static_8frames.bin";
   req.cfg = real / "uw_awr16xx.cfg";
-  req.window.min_range_m = 0.5;  // bin 29 lies at 29 × 0.117 m with the placeholder profile
-  auto a = analyze(req);
-  ASSERT_TRUE(a) << a.error().message;
-  EXPECT_EQ(a->json["capture"]["frames"], 7);
-  EXPECT_GT(a->json["capture"]["dropped_bytes"].get<std::size_t>(), 0u);
-  EXPECT_TRUE(a->json["capture"]["truncated_chirp"].get<bool>());
-  ASSERT_FALSE(a->json["capture"]["warnings"].empty());
+  req.measure.window.min_range_m = 0.5;  // bin 29 lies at 29 × 0.117 m with the placeholder profile
+  auto a = analyze_files(req);
+  ASSERT_TRUE(a) << a.error().text();
+  const json aj = analysis_to_json(*a);
+  EXPECT_EQ(aj["capture"]["frames"], 7);
+  EXPECT_GT(aj["capture"]["dropped_bytes"].get<std::size_t>(), 0u);
+  EXPECT_TRUE(aj["capture"]["truncated_chirp"].get<bool>());
+  ASSERT_FALSE(aj["capture"]["warnings"].empty());
 }
 
 TEST(Maps, WritesPngNpyCsv) {
@@ -249,13 +257,13 @@ TEST(Maps, WritesPngNpyCsv) {
   ASSERT_TRUE(spec);
   auto ds = write_dataset(*spec, dir);
   ASSERT_TRUE(ds) << ds.error();
-  analyze_request req;
+  file_request req;
   req.capture = dir / "capture.bin";
   req.cfg = dir / "radar.cfg";
   req.background = dir / "background.bin";
   req.maps_dir = dir / "maps";
-  auto a = analyze(req);
-  ASSERT_TRUE(a) << a.error().message;
+  auto a = analyze_files(req);
+  ASSERT_TRUE(a) << a.error().text();
   for (const char* f : {"rd_map.png", "rd_map.npy", "rd_map.csv", "ra_map.png", "ra_map.npy", "ra_map.csv"}) {
     ASSERT_TRUE(fs::exists(dir / "maps" / f)) << f;
     EXPECT_GT(fs::file_size(dir / "maps" / f), 100u) << f;
@@ -282,31 +290,31 @@ TEST(Layouts, InterleavedAndFourLaneCapturesMeasureTheSame) {
   spec->scene.objects.resize(1);  // the glass block
   auto ds = write_object_dataset(*spec, dir);
   ASSERT_TRUE(ds) << ds.error();
-  capture_request cal_req;
+  file_request cal_req;
   cal_req.capture = dir / "calibration" / "sphere.bin";
   cal_req.cfg = dir / "radar.cfg";
   cal_req.background = dir / "background.bin";
-  auto cal = calibrate(cal_req, 0.063);
-  ASSERT_TRUE(cal) << cal.error().message;
-  ASSERT_TRUE(save_calibration(*cal, dir / "cal.json"));
+  auto cal = calibrate_files(cal_req, 0.063);
+  ASSERT_TRUE(cal) << cal.error().text();
+  ASSERT_TRUE(write_calibration(*cal, dir / "cal.json"));
 
-  auto cfg = load_config(dir / "radar.cfg");
+  auto cfg = read_config(dir / "radar.cfg");
   ASSERT_TRUE(cfg);
   std::string text = *read_text_file(dir / "radar.cfg");
   const auto pos = text.find("adcbufCfg -1 0 1 1 1");
   ASSERT_NE(pos, std::string::npos) << text;
   text.replace(pos, 20, "adcbufCfg -1 0 1 0 1");
   std::ofstream(dir / "interleaved.cfg") << text;
-  auto icfg = load_config(dir / "interleaved.cfg");
-  ASSERT_TRUE(icfg) << icfg.error().message;
+  auto icfg = read_config(dir / "interleaved.cfg");
+  ASSERT_TRUE(icfg) << icfg.error().text();
 
-  analyze_request base;
-  static_cast<capture_request&>(base) = cal_req;
+  file_request base = cal_req;
   base.capture = dir / ds->captures[0].capture;
   base.calibration = dir / "cal.json";
   base.geometry = *geometry_from_text_or_file((dir / ds->captures[0].geometry).string());
-  auto ref = analyze(base);
-  ASSERT_TRUE(ref) << ref.error().message;
+  auto ref = analyze_files(base);
+  ASSERT_TRUE(ref) << ref.error().text();
+  const json refj = analysis_to_json(*ref);
 
   for (int lanes : {2, 4}) {
     SCOPED_TRACE(lanes);
@@ -316,32 +324,36 @@ TEST(Layouts, InterleavedAndFourLaneCapturesMeasureTheSame) {
     const std::string tag = std::to_string(lanes);
     for (const auto& [src, dst] : {std::pair{base.capture, dir / ("scene_il" + tag + ".bin")},
                                    std::pair{*base.background, dir / ("bg_il" + tag + ".bin")}}) {
-      auto cap = load_capture(src, *cfg, {});
-      ASSERT_TRUE(cap) << cap.error().message;
-      const auto bytes = dsp::encode_capture(cap->decoded.cube, *icfg, l);
-      ASSERT_EQ(bytes.size(), cap->decoded.cube.frames * icfg->derived.bytes_per_frame);
+      auto cap = read_capture(src);
+      ASSERT_TRUE(cap) << cap.error().text();
+      auto dec = decode(*cap, *cfg, {});
+      ASSERT_TRUE(dec) << dec.error().text();
+      const auto bytes = dsp::encode_capture(dec->cube, *icfg, l);
+      ASSERT_EQ(bytes.size(), dec->cube.frames * icfg->derived.bytes_per_frame);
       ASSERT_TRUE(write_file_atomic(dst, bytes.data(), bytes.size()));
     }
-    analyze_request req = base;
+    file_request req = base;
     req.cfg = dir / "interleaved.cfg";
     req.capture = dir / ("scene_il" + tag + ".bin");
     req.background = dir / ("bg_il" + tag + ".bin");
-    req.layout.num_lanes = lanes;
-    auto a = analyze(req);
-    ASSERT_TRUE(a) << a.error().message;
-    EXPECT_TRUE(a->json["capture"]["layout"]["interleaved"].get<bool>());
+    req.measure.layout.num_lanes = lanes;
+    auto a = analyze_files(req);
+    ASSERT_TRUE(a) << a.error().text();
+    const json aj = analysis_to_json(*a);
+    EXPECT_TRUE(aj["capture"]["layout"]["interleaved"].get<bool>());
     for (const char* k : {"range_m", "angle_deg", "snr_db", "rcs_m2", "fresnel_coefficient", "relative_permittivity"}) {
-      const double want = ref->json["parameters"][k].get<double>();
-      EXPECT_NEAR(a->json["parameters"][k].get<double>(), want, 1e-6 * std::max(1.0, std::fabs(want))) << k;
+      const double want = refj["parameters"][k].get<double>();
+      EXPECT_NEAR(aj["parameters"][k].get<double>(), want, 1e-6 * std::max(1.0, std::fabs(want))) << k;
     }
     // And the self-check finds the interleaving on its own.
-    analyze_request autodetect = req;
-    autodetect.layout = {};
-    autodetect.layout.auto_detect = true;
-    auto b = analyze(autodetect);
-    ASSERT_TRUE(b) << b.error().message;
-    EXPECT_EQ(b->json["capture"]["layout"]["num_lanes"], lanes);
-    EXPECT_TRUE(b->json["capture"]["layout"]["interleaved"].get<bool>());
+    file_request autodetect = req;
+    autodetect.measure.layout = {};
+    autodetect.measure.layout.auto_detect = true;
+    auto b = analyze_files(autodetect);
+    ASSERT_TRUE(b) << b.error().text();
+    const json bj = analysis_to_json(*b);
+    EXPECT_EQ(bj["capture"]["layout"]["num_lanes"], lanes);
+    EXPECT_TRUE(bj["capture"]["layout"]["interleaved"].get<bool>());
   }
 }
 

@@ -14,7 +14,7 @@
 
 #include "llmaterial/dsp/capture.hpp"
 #include "llmaterial/dsp/radar_config.hpp"
-#include "llmaterial/server/scene_json.hpp"
+#include "llmaterial/sim/scene_json.hpp"
 
 using namespace llmaterial;
 using nlohmann::json;
@@ -70,16 +70,16 @@ double strongest_range(const dsp::radar_cube& cube, const dsp::radar_cube& backg
 }  // namespace
 
 TEST(SimulateDataset, PaperConfigTextMatchesTheShippedFile) {
-  EXPECT_EQ(read_text(fs::path(LLMATERIAL_SOURCE_DIR) / "config" / "iwr6843isk_paper.cfg"), std::string(server::paper_config_text()));
+  EXPECT_EQ(read_text(fs::path(LLMATERIAL_SOURCE_DIR) / "config" / "iwr6843isk_paper.cfg"), std::string(sim::paper_config_text()));
 }
 
 TEST(SimulateDataset, PaperPresetWritesEveryFile) {
   temp_dir tmp;
-  auto spec = server::preset_scene("paper");
+  auto spec = sim::preset_scene("paper");
   ASSERT_TRUE(spec) << spec.error();
   ASSERT_EQ(spec->scene.objects.size(), 7u);
   const auto t0 = std::chrono::steady_clock::now();
-  auto summary = server::write_object_dataset(*spec, tmp.path);
+  auto summary = sim::write_object_dataset(*spec, tmp.path);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_TRUE(summary) << summary.error();
   RecordProperty("paper_dataset_s", std::to_string(secs));
@@ -153,14 +153,14 @@ TEST(SimulateDataset, PaperPresetWritesEveryFile) {
 
 TEST(SimulateDataset, IqOrderAndLanesAreWriteOptions) {
   temp_dir tmp;
-  auto spec = server::preset_scene("calibration");
+  auto spec = sim::preset_scene("calibration");
   ASSERT_TRUE(spec) << spec.error();
   spec->scene.frames = 2;
-  server::write_options opt;
+  sim::write_options opt;
   opt.iq = dsp::iq_order::i_first;
   opt.lanes = dsp::lane_layout::delaned;
   opt.calibration = false;
-  auto summary = server::write_dataset(*spec, tmp.path, opt);
+  auto summary = sim::write_dataset(*spec, tmp.path, opt);
   ASSERT_TRUE(summary) << summary.error();
   const std::string text = read_text(tmp.path / "radar.cfg");
   EXPECT_NE(text.find("adcbufCfg -1 0 0 1 1"), std::string::npos);  // SampleSwap 0 = I first
@@ -192,7 +192,7 @@ TEST(SimulateDataset, IqOrderAndLanesAreWriteOptions) {
 
 TEST(SimulateDataset, SceneFileWithRelativeCfgAndCustomMaterial) {
   temp_dir tmp;
-  std::string cfg_text(server::paper_config_text());
+  std::string cfg_text(sim::paper_config_text());
   cfg_text.replace(cfg_text.find("frameCfg 0 2 32 0 100 1 0"), 25, "frameCfg 0 2 16 0 50 1 0");
   std::ofstream(tmp.path / "short.cfg") << cfg_text;
   const json scene = json::parse(R"({
@@ -205,11 +205,11 @@ TEST(SimulateDataset, SceneFileWithRelativeCfgAndCustomMaterial) {
     "clutter": [{"range_m": 2.5, "angle_deg": 20, "rcs_m2": 0.2}]
   })");
   std::ofstream(tmp.path / "scene.json") << scene.dump(2);
-  auto spec = server::scene_from_file(tmp.path / "scene.json");
+  auto spec = sim::scene_from_file(tmp.path / "scene.json");
   ASSERT_TRUE(spec) << spec.error();
   EXPECT_EQ(spec->scene.objects[0].mat.model, dsp::material_model::layered);
   EXPECT_TRUE(spec->scene.objects[0].mat.backing.debye_water);
-  auto summary = server::write_dataset(*spec, tmp.path / "out");
+  auto summary = sim::write_dataset(*spec, tmp.path / "out");
   ASSERT_TRUE(summary) << summary.error();
   auto cfg = dsp::parse_radar_config(read_text(tmp.path / "out" / "radar.cfg"), "radar.cfg");
   ASSERT_TRUE(cfg);
@@ -223,20 +223,20 @@ TEST(SimulateDataset, SceneFileWithRelativeCfgAndCustomMaterial) {
   EXPECT_NEAR(truth["angle_deg"].get<double>(), -10.0, 1e-9);
   EXPECT_EQ(truth["object"]["wall"]["fill"], "water");
   // scene.json written next to the captures reads back to the same scene.
-  auto again = server::scene_from_file(tmp.path / "out" / "scene.json");
+  auto again = sim::scene_from_file(tmp.path / "out" / "scene.json");
   ASSERT_TRUE(again) << again.error();
-  EXPECT_EQ(server::scene_to_json(*again)["objects"], server::scene_to_json(*spec)["objects"]);
-  EXPECT_EQ(server::scene_to_json(*again)["clutter"], server::scene_to_json(*spec)["clutter"]);
+  EXPECT_EQ(sim::scene_to_json(*again)["objects"], sim::scene_to_json(*spec)["objects"]);
+  EXPECT_EQ(sim::scene_to_json(*again)["clutter"], sim::scene_to_json(*spec)["clutter"]);
 }
 
 TEST(SimulateDataset, SceneJsonRoundTrips) {
-  for (const auto& name : server::preset_names()) {
-    auto spec = server::preset_scene(name);
+  for (const auto& name : sim::preset_names()) {
+    auto spec = sim::preset_scene(name);
     ASSERT_TRUE(spec) << spec.error();
-    const json j = server::scene_to_json(*spec);
-    auto back = server::scene_from_json(j);
+    const json j = sim::scene_to_json(*spec);
+    auto back = sim::scene_from_json(j);
     ASSERT_TRUE(back) << name << ": " << back.error();
-    EXPECT_EQ(server::scene_to_json(*back), j) << name;
+    EXPECT_EQ(sim::scene_to_json(*back), j) << name;
     ASSERT_EQ(back->scene.objects.size(), spec->scene.objects.size());
     for (std::size_t i = 0; i < spec->scene.objects.size(); ++i) {
       const auto& a = spec->scene.objects[i];
@@ -251,7 +251,7 @@ TEST(SimulateDataset, SceneJsonRoundTrips) {
 }
 
 TEST(SimulateDataset, ThickPresetIsRecoverableByHalfSpaceInversion) {
-  auto spec = server::preset_scene("thick");
+  auto spec = sim::preset_scene("thick");
   ASSERT_TRUE(spec) << spec.error();
   auto cfg = dsp::parse_radar_config(spec->cfg_text, "paper");
   ASSERT_TRUE(cfg);
@@ -270,8 +270,8 @@ TEST(SimulateDataset, ThickPresetIsRecoverableByHalfSpaceInversion) {
 TEST(SimulateDataset, PresetTruthAgreesWithTheGeometryNormalisation) {
   // What the EM estimator computes from the hint at the true range and angle must be the truth's
   // σ_PEC, or the preset would bias the `geometry` normalisation by construction.
-  for (const auto& name : server::preset_names()) {
-    auto spec = server::preset_scene(name);
+  for (const auto& name : sim::preset_names()) {
+    auto spec = sim::preset_scene(name);
     ASSERT_TRUE(spec);
     auto cfg = dsp::parse_radar_config(spec->cfg_text, "paper");
     ASSERT_TRUE(cfg);
@@ -298,7 +298,7 @@ class SceneJsonRejects : public ::testing::TestWithParam<bad_scene_case> {};
 
 TEST_P(SceneJsonRejects, NamingTheField) {
   const auto& c = GetParam();
-  auto spec = server::scene_from_json(json::parse(c.scene));
+  auto spec = sim::scene_from_json(json::parse(c.scene));
   ASSERT_FALSE(spec) << c.name;
   EXPECT_NE(spec.error().find(c.expect), std::string::npos) << spec.error();
 }
@@ -352,16 +352,16 @@ INSTANTIATE_TEST_SUITE_P(
 #undef SPHERE
 
 TEST(SimulateDataset, UnknownPresetListsTheKnownOnes) {
-  auto p = server::preset_scene("nope");
+  auto p = sim::preset_scene("nope");
   ASSERT_FALSE(p);
   EXPECT_NE(p.error().find("paper, thick, calibration"), std::string::npos);
 }
 
 TEST(SimulateDataset, CfgWithIqOrderNeedsAdcbufCfg) {
-  auto no = server::cfg_with_iq_order("channelCfg 15 7 0\n", dsp::iq_order::i_first);
+  auto no = sim::cfg_with_iq_order("channelCfg 15 7 0\n", dsp::iq_order::i_first);
   ASSERT_FALSE(no);
   EXPECT_NE(no.error().find("adcbufCfg"), std::string::npos);
-  auto yes = server::cfg_with_iq_order(server::paper_config_text(), dsp::iq_order::q_first);
+  auto yes = sim::cfg_with_iq_order(sim::paper_config_text(), dsp::iq_order::q_first);
   ASSERT_TRUE(yes);
-  EXPECT_EQ(*yes, std::string(server::paper_config_text()));  // already Q first: byte-identical
+  EXPECT_EQ(*yes, std::string(sim::paper_config_text()));  // already Q first: byte-identical
 }

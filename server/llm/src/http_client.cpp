@@ -1,4 +1,4 @@
-#include "llmaterial/server/http_client.hpp"
+#include "llmaterial/llm/http_client.hpp"
 
 #include <algorithm>
 #include <array>
@@ -13,7 +13,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/version.hpp>
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace beast = boost::beast;
 namespace http = beast::http;
@@ -317,4 +317,4 @@ tl::expected<http_response, http_error> http_fetch(const http_request& req, cons
   }
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

@@ -5,10 +5,10 @@
 #include <mutex>
 
 #include "llm_internal.hpp"
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace {
 
@@ -159,4 +159,4 @@ std::unique_ptr<rag::embedder> make_openai_embedder(const llm_endpoint& e, int d
   return std::make_unique<remote_embedder>(e, dimension, false);
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

@@ -17,9 +17,9 @@
 
 #include "llm_internal.hpp"
 #include "llmaterial/rag/reasoner.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace {
 
@@ -216,4 +216,4 @@ rag::identification identify_with_fallback(const llm_settings* settings, const r
   return id;
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

@@ -4,10 +4,10 @@
 #include <optional>
 #include <string>
 
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server::detail {
+namespace llmaterial::llm::detail {
 
 std::string seconds_text(double s);
 /// base + path with one '/' between them.
@@ -21,4 +21,4 @@ llm_error from_status(const http_response& r, const std::string& url, const llm_
 /// The endpoint's timeouts, the total one capped by the attempt's deadline.
 http_timeouts timeouts_of(const llm_endpoint& e, std::optional<std::chrono::steady_clock::time_point> deadline);
 
-}  // namespace llmaterial::server::detail
+}  // namespace llmaterial::llm::detail

@@ -4,10 +4,10 @@
 #include <chrono>
 
 #include "llm_internal.hpp"
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace {
 
@@ -143,4 +143,4 @@ tl::expected<chat_result, llm_error> ollama_chat(const llm_endpoint& e, const ch
   return res;
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

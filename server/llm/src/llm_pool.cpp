@@ -5,10 +5,10 @@
 #include <cmath>
 
 #include "llm_internal.hpp"
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 endpoint_pool::endpoint_pool(std::function<tl::expected<void, llm_error>(const llm_endpoint&)> probe)
     : probe_(probe ? std::move(probe) : [](const llm_endpoint& e) { return check_health(e); }) {}
@@ -90,9 +90,9 @@ endpoint_pool& global_llm_pool() {
   return pool;
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace {
 
@@ -210,4 +210,4 @@ json to_json(const llm_settings& s) {
           {"unhealthy_for_s", s.unhealthy_for_s}};
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

@@ -4,9 +4,9 @@
 #include <cstdio>
 #include <sstream>
 
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/llm.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 namespace {
 
@@ -284,4 +284,4 @@ tl::expected<nlohmann::json, std::string> parse_answer_json(std::string_view tex
   }
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

@@ -2,11 +2,11 @@
 // SSE), error bodies in every shape peers.md C.5 lists, the endpoint health check and dispatch.
 #include <cstdio>
 
-#include "llmaterial/server/http_client.hpp"
-#include "llmaterial/server/llm.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/llm/llm.hpp"
 #include "llm_internal.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 std::string describe(const llm_endpoint& e) {
   return (e.kind.empty() ? std::string("llm") : e.kind) + " at " + e.base_url +
@@ -314,4 +314,4 @@ tl::expected<std::vector<std::string>, llm_error> list_openai_models(const llm_e
   return ids;
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

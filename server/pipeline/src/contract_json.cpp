@@ -1,10 +1,11 @@
-#include "llmaterial/server/json_shapes.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
 
 #include <cmath>
 
-#include "llmaterial/server/files.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/analyze.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 using nlohmann::json;
 
@@ -27,6 +28,76 @@ json interval_json(const dsp::interval& iv) { return json::array({iv.lo, opt_num
 json interval_json(const std::optional<dsp::interval>& iv) {
   if (!iv) return nullptr;
   return interval_json(*iv);
+}
+
+json layout_json(const dsp::capture_layout& l) {
+  return json{{"lanes", l.lanes == dsp::lane_layout::raw ? "raw" : "delaned"},
+              {"iq", l.iq == dsp::iq_order::i_first ? "i-first" : "q-first"},
+              {"num_lanes", l.num_lanes},
+              {"interleaved", l.interleaved},
+              {"name", dsp::to_string(l)}};
+}
+
+json capture_json(const analysis& a) {
+  const auto& r = a.capture.report;
+  const auto& cfg = a.cfg;
+  json files = json::array();
+  for (const auto& f : a.capture.files) files.push_back(f);
+  json j{{"file", a.capture.name},
+         {"files", files},
+         {"bytes", r.bytes_in},
+         {"frames", r.frames},
+         {"layout", layout_json(r.layout)},
+         {"dropped_bytes", r.dropped_bytes},
+         {"dropped_chirps", r.dropped_chirps},
+         {"truncated_chirp", r.truncated_chirp},
+         {"framed_records", r.framed_records},
+         {"lost_bytes", r.lost_bytes},
+         {"clipped_samples", r.clipped_samples},
+         {"warnings", r.warnings},
+         {"config",
+          {{"source", cfg.source},
+           {"fingerprint", cfg.fingerprint()},
+           {"start_freq_hz", cfg.derived.start_freq_hz},
+           {"slope_hz_per_s", cfg.derived.slope_hz_per_s},
+           {"range_resolution_m", cfg.derived.range_resolution_m},
+           {"wavelength_m", cfg.derived.wavelength_m},
+           {"virtual_channels", cfg.derived.num_virtual},
+           {"loops", cfg.derived.num_loops},
+           {"samples", cfg.derived.num_samples},
+           {"warnings", cfg.warnings}}}};
+  if (a.capture.detection) {
+    json hyps = json::array();
+    for (const auto& h : a.capture.detection->hypotheses) {
+      hyps.push_back({{"layout", dsp::to_string(h.layout)}, {"image_rejection_db", h.image_rejection_db}, {"score", h.score}});
+    }
+    j["layout_detection"] = {{"verdict", a.capture.detection->verdict},
+                             {"margin_db", a.capture.detection->margin_db},
+                             {"confident", a.capture.detection->confident},
+                             {"hypotheses", hyps}};
+  }
+  return j;
+}
+
+json target_json(const dsp::target_measurement& t) {
+  json dets = json::array();
+  for (const auto& d : t.detections) {
+    dets.push_back({{"range_m", d.range_m}, {"velocity_mps", d.velocity_mps},
+                    {"angle_deg", d.angle_valid ? json(d.angle_deg) : json(nullptr)},
+                    {"power_db", 10.0 * std::log10(std::max(1e-30, static_cast<double>(d.power)))}});
+  }
+  return json{{"range_bin", t.cell.range_bin},
+              {"doppler_bin", t.cell.doppler_bin},
+              {"is_static", t.is_static},
+              {"angle_capon_deg", t.angle_capon_deg},
+              {"angle_bartlett_deg", t.angle_bartlett_deg},
+              {"noise_cells", t.noise_cells},
+              {"noise_fallback", t.noise_fallback},
+              {"peak_adc_amplitude", t.peak_adc_amplitude},
+              {"background_subtracted", t.background_subtracted},
+              {"hint_used", t.hint_used},
+              {"frames", t.frames},
+              {"detections", dets}};
 }
 
 }  // namespace
@@ -194,4 +265,57 @@ json flags_to_json(const dsp::em_result& r) {
               {"incidence_deg", f.incidence_deg}};
 }
 
-}  // namespace llmaterial::server
+json flags_to_json(const analysis& a) {
+  json f = flags_to_json(a.em);
+  f["background_subtracted"] = a.target.background_subtracted;
+  return f;
+}
+
+json analysis_to_json(const analysis& a) {
+  json capture = capture_json(a);
+  auto name_or_null = [](const std::string& s) { return s.empty() ? json(nullptr) : json(s); };
+  capture["background"] = name_or_null(a.background_name);
+  capture["calibration"] = name_or_null(a.calibration_name);
+  capture["reference"] = name_or_null(a.reference_name);
+  capture["geometry"] = a.geometry ? geometry_to_json(*a.geometry) : json(nullptr);
+  capture["processing"] = a.processing_id;
+  capture["target"] = target_json(a.target);
+  capture["prca_m2"] = a.em.prca_m2;
+  capture["beamwidth_deg"] = a.em.beamwidth_deg;
+  capture["sigma_pec_m2"] = a.em.sigma_pec_m2 ? json(*a.em.sigma_pec_m2) : json(nullptr);
+  return json{{"capture", capture},
+              {"parameters", parameters_to_json(a.em)},
+              {"uncertainty", uncertainty_to_json(a.em)},
+              {"flags", flags_to_json(a)},
+              {"notes", a.em.notes}};
+}
+
+json timings_to_json(const stage_timings& t) {
+  return json{{"decode", t.decode_ms}, {"dsp", t.dsp_ms}, {"em", t.em_ms}, {"maps", t.maps_ms}};
+}
+
+json map_to_json(const map2d& m, int max_rows, int max_cols) {
+  // Max-pool to at most max_rows × max_cols so a dashboard gets the peaks, not an average that hides them.
+  const int rs = std::max(1, (m.rows + max_rows - 1) / std::max(1, max_rows));
+  const int cs = std::max(1, (m.cols + max_cols - 1) / std::max(1, max_cols));
+  const int rows = (m.rows + rs - 1) / rs, cols = (m.cols + cs - 1) / cs;
+  json values = json::array();
+  std::vector<double> row_axis, col_axis;
+  for (int r = 0; r < rows; ++r) {
+    json row = json::array();
+    for (int c = 0; c < cols; ++c) {
+      float v = 0;
+      for (int i = r * rs; i < std::min(m.rows, (r + 1) * rs); ++i)
+        for (int k = c * cs; k < std::min(m.cols, (c + 1) * cs); ++k)
+          v = std::max(v, m.values[static_cast<std::size_t>(i) * m.cols + k]);
+      row.push_back(10.0 * std::log10(std::max(1e-30, static_cast<double>(v))));
+    }
+    values.push_back(std::move(row));
+  }
+  for (int r = 0; r < rows; ++r) row_axis.push_back(m.row_axis.empty() ? r : m.row_axis[std::min<std::size_t>(r * rs, m.row_axis.size() - 1)]);
+  for (int c = 0; c < cols; ++c) col_axis.push_back(m.col_axis.empty() ? c : m.col_axis[std::min<std::size_t>(c * cs, m.col_axis.size() - 1)]);
+  return json{{"shape", {rows, cols}}, {"unit", "dB"}, {"rows", {{"label", m.row_label}, {"values", row_axis}}},
+              {"cols", {{"label", m.col_label}, {"values", col_axis}}}, {"values", std::move(values)}};
+}
+
+}  // namespace llmaterial::pipeline

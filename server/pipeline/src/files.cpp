@@ -1,11 +1,13 @@
-#include "llmaterial/server/files.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/pipeline/image_io.hpp"
 
 #include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <regex>
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 namespace fs = std::filesystem;
 
@@ -89,4 +91,50 @@ tl::expected<void, std::string> write_file_atomic(const fs::path& path, const vo
   return {};
 }
 
-}  // namespace llmaterial::server
+result<capture_data> read_capture(const fs::path& path) {
+  auto bytes = read_capture_files(path);
+  if (!bytes) return fail(error_kind::io, bytes.error());
+  capture_data c;
+  c.bytes = std::move(bytes->bytes);
+  c.name = path.string();
+  for (const auto& f : bytes->files) c.files.push_back(f.string());
+  return c;
+}
+
+result<dsp::radar_config> read_config(const fs::path& path) {
+  auto text = read_text_file(path);
+  if (!text) return fail(error_kind::io, text.error());
+  return parse_config(*text, path.string());
+}
+
+result<dsp::calibration> read_calibration(const fs::path& path) {
+  auto text = read_text_file(path);
+  if (!text) return fail(error_kind::io, text.error());
+  nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
+  if (j.is_discarded()) return fail(error_kind::invalid_argument, "calibration is not valid JSON", path.string());
+  auto c = calibration_from_json(j, path.string());
+  if (!c) return fail(error_kind::invalid_argument, c.error());
+  return std::move(*c);
+}
+
+result<void> write_calibration(const dsp::calibration& cal, const fs::path& path) {
+  const std::string text = calibration_to_json(cal).dump(2) + "\n";
+  auto r = write_file_atomic(path, text.data(), text.size());
+  if (!r) return fail(error_kind::io, r.error());
+  return {};
+}
+
+result<void> write_maps(const fs::path& dir, const analysis_maps& maps) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return fail(error_kind::io, "cannot create maps directory " + dir.string() + ": " + ec.message());
+  for (const auto& [name, map] : {std::pair{"rd_map", &maps.rd}, std::pair{"ra_map", &maps.ra}}) {
+    for (auto res : {write_heatmap_png(dir / (std::string(name) + ".png"), *map), write_npy(dir / (std::string(name) + ".npy"), *map),
+                     write_csv(dir / (std::string(name) + ".csv"), *map)}) {
+      if (!res) return fail(error_kind::io, res.error());
+    }
+  }
+  return {};
+}
+
+}  // namespace llmaterial::pipeline

@@ -1,4 +1,4 @@
-#include "llmaterial/server/image_io.hpp"
+#include "llmaterial/pipeline/image_io.hpp"
 
 #include <zlib.h>
 
@@ -8,9 +8,9 @@
 #include <cstdint>
 #include <sstream>
 
-#include "llmaterial/server/files.hpp"
+#include "llmaterial/pipeline/files.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 namespace {
 
@@ -137,4 +137,4 @@ tl::expected<void, std::string> write_csv(const std::filesystem::path& path, con
   return write_file_atomic(path, s.data(), s.size());
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::pipeline

@@ -1,4 +1,4 @@
-#include "llmaterial/server/scene_json.hpp"
+#include "llmaterial/sim/scene_json.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -9,8 +9,8 @@
 #include <sstream>
 
 #include "llmaterial/dsp/capture.hpp"
-#include "llmaterial/server/files.hpp"
-#include "llmaterial/server/json_shapes.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
 
 // Scene JSON (docs/simulator.md has the long form). Every key is optional unless marked *.
 //
@@ -42,7 +42,12 @@
 // Unknown keys are errors (a typo must not silently fall back to a default); every error names
 // the field by its path, e.g. "scene.objects[2].shape.radius_m must be > 0 (got -0.02)".
 
-namespace llmaterial::server {
+namespace llmaterial::sim {
+
+using pipeline::geometry_from_json;
+using pipeline::geometry_to_json;
+using pipeline::read_text_file;
+using pipeline::write_file_atomic;
 
 using nlohmann::json;
 namespace fs = std::filesystem;
@@ -1029,4 +1034,4 @@ tl::expected<dataset_summary, std::string> write_object_dataset(const scene_spec
   return summary;
 }
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::sim

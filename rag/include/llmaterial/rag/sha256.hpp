@@ -1,5 +1,5 @@
 #pragma once
-// Private to llmaterial_rag: SHA-256 (FIPS 180-4) for content hashes, so the library needs no OpenSSL.
+/// SHA-256 (FIPS 180-4) for content hashes, so nothing needs OpenSSL (content hashes, the daemon's input hashes).
 #include <array>
 #include <cstddef>
 #include <cstdint>

@@ -1,17 +1,21 @@
 #pragma once
-/// The `simulate` and `demo` subcommands of the CLI (their option structs and runners), kept out
-/// of main.cpp so main stays a thin dispatcher.
+/// The subcommands of the `llmaterial` CLI: one option struct, one add_*_options and one run_*
+/// per subcommand (one file each in cli/src/), and the option groups they share (common.cpp).
+/// main.cpp only dispatches. Exit codes: 0 ok, 1 internal, 2 bad input, 3 nothing to measure
+/// (exit_code, the one mapping from pipeline::error_kind).
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "llmaterial/server/identify.hpp"
+#include "llmaterial/llm/llm.hpp"
+#include "llmaterial/pipeline/identify.hpp"
+#include "llmaterial/sim/scene_json.hpp"
 
 namespace CLI {
 class App;
 }
 
-namespace llmaterial::server {
+namespace llmaterial::cli {
 
 struct simulate_cli {
   std::string scene;       ///< scene JSON file
@@ -43,7 +47,7 @@ struct llm_cli {
   std::string config;
   bool llm_given = false;       ///< --llm was on the command line (it overrides the config's backend)
   bool endpoint_given = false;  ///< --ollama-url/--openai-url/--model/--api-key given: they define the endpoint
-  std::optional<llm_settings> config_settings;  ///< the config file's "llm" endpoints, when it has any
+  std::optional<llm::llm_settings> config_settings;  ///< the config file's "llm" endpoints, when it has any
   std::string ollama_url = "http://127.0.0.1:11434";
   std::string openai_url = "http://127.0.0.1:8080";
   std::string model;            ///< default: deepseek-r1:14b (Ollama, as in the paper) / server default (OpenAI)
@@ -82,12 +86,90 @@ struct eval_cli {
 
 /// Prints "llmaterial: error: <message>" (one line on stderr) and returns `code`.
 int fail_line(const std::string& message, int code = 2);
-/// The same for a pipeline error, with the CLI's exit codes: 1 internal, 3 no target, 2 otherwise.
-int fail_with(const pipeline_error& e);
+/// The exit code of an error kind: 1 internal, 3 no_target, 2 otherwise.
+int exit_code(pipeline::error_kind kind) noexcept;
+/// fail_line(e.text(), exit_code(e.kind)).
+int fail_with(const pipeline::error& e);
+
+/// Where the knowledge base lives and how it embeds (from kb_cli + the endpoint options).
+struct kb_options {
+  std::filesystem::path db;          ///< empty = pipeline::default_kb_path()
+  bool builtin_docs = true;
+  std::string embedder = "builtin";  ///< builtin | ollama | openai
+  std::optional<llm::llm_endpoint> embed_endpoint;
+  rag::retrieval_options retrieval;
+};
+/// Makes the embedder and opens the knowledge base (warnings from model discovery kept).
+pipeline::result<pipeline::knowledge_base> open_kb(const kb_options& o);
+
+/// Options that read a capture (analyze, calibrate, identify).
+struct capture_cli {
+  std::string capture, cfg, background, layout = "", iq = "";
+  int lanes = 0;
+  double hint_range_m = 0, hint_angle_deg = 1e9;
+  double min_range_m = 0.2, max_range_m = 5.0, max_angle_deg = 60.0;
+  std::string doa = "capon";
+};
+void add_capture_options(CLI::App* cmd, capture_cli& o, bool with_capture_arg = true);
+/// The measure options the capture options select. Errors: invalid_argument naming the option.
+pipeline::result<pipeline::measure_options> to_measure_options(const capture_cli& o);
+/// Reads the capture, its .cfg and the background they name.
+struct loaded_inputs {
+  dsp::radar_config cfg;
+  pipeline::capture_data capture;
+  std::optional<pipeline::capture_data> background;
+};
+pipeline::result<loaded_inputs> load_inputs(const capture_cli& o);
+
+struct analyze_cli {
+  capture_cli capture;
+  std::string calibration, geometry, reference, maps;
+  bool json = false;
+};
+struct calibrate_cli {
+  capture_cli capture;
+  double sphere_diameter_m = 0;
+  std::string out;
+  bool json = false;
+};
+/// Analyze options → pipeline inputs (reads calibration, reference and geometry).
+struct analyze_inputs {
+  loaded_inputs in;
+  std::optional<pipeline::capture_data> reference;
+  pipeline::analyze_options options;
+};
+pipeline::result<analyze_inputs> load_analyze_inputs(const analyze_cli& o);
+/// Analyses what load_analyze_inputs read (binds the background/reference pointers first).
+pipeline::result<pipeline::analysis> analyze_from(analyze_inputs& a);
+void add_analyze_options(CLI::App* cmd, analyze_cli& o);  ///< without --json and --maps (analyze adds them)
+int run_analyze(const analyze_cli& o);
+void add_calibrate_options(CLI::App* cmd, calibrate_cli& o);
+int run_calibrate(const calibrate_cli& o);
+
+struct identify_cli {
+  analyze_cli analyze;
+  bool no_rag = false;
+  llm_cli llm;
+  kb_cli kb;
+};
+void add_identify_options(CLI::App* cmd, identify_cli& o);
+int run_identify(identify_cli o);
+
+/// `llmaterial serve`: the daemon (daemon/server.hpp has the settings it fills).
+struct serve_cli {
+  std::string config;          ///< daemon config JSON (config/llmaterial.json is the example)
+  std::string host, token_file, kb, data_dir;
+  int port = -1;               ///< -1 = from the config (default 8750)
+  int workers = 0;             ///< 0 = from the config (default: one per core)
+  bool demo = false;           ///< prepare a demo calibration and captures in the data directory
+  llm_cli llm;
+};
+void add_serve_options(CLI::App* cmd, serve_cli& o);
+int run_serve(serve_cli o);
 
 void add_llm_options(CLI::App* cmd, llm_cli& o);
 /// The endpoint settings `o` selects (empty endpoints for builtin).
-llm_settings to_llm_settings(const llm_cli& o);
+llm::llm_settings to_llm_settings(const llm_cli& o);
 /// Reads the LLM config file (--llm-config, $LLMATERIAL_CONFIG, or the XDG default when present):
 /// {"llm": {"backend": "builtin|ollama|openai", "endpoints": [...], "max_retries_invalid",
 /// "unhealthy_for_s"}} in the shape of llm_settings_from_json. Sets o.llm from it unless --llm was
@@ -105,6 +187,10 @@ void add_simulate_options(CLI::App* cmd, simulate_cli& o);
 void add_demo_options(CLI::App* cmd, demo_cli& o);
 /// Exit codes as main.cpp: 0 ok, 1 internal, 2 bad input.
 int run_simulate(const simulate_cli& o);
+/// --layout/--iq for the dataset writer. Errors name the option.
+tl::expected<sim::write_options, std::string> make_write_options(const std::string& layout, const std::string& iq);
+/// A number with `prec` significant digits.
+std::string fmt(double v, int prec = 3);
 int run_demo(const demo_cli& o);
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::cli

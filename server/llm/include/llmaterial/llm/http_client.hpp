@@ -13,7 +13,7 @@
 
 #include <tl/expected.hpp>
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 /// http://host[:port][/prefix] split into its parts. IPv6 literals in brackets ("[::1]").
 struct http_url {
@@ -83,4 +83,4 @@ using http_body_sink = std::function<bool(std::string_view piece)>;
 /// it), then the idle timeout applies between pieces. Never throws.
 tl::expected<http_response, http_error> http_fetch(const http_request& req, const http_body_sink& sink = {});
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::llm

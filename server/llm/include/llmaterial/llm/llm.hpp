@@ -25,9 +25,11 @@
 #include "llmaterial/rag/embedder.hpp"
 #include "llmaterial/rag/identification.hpp"
 #include "llmaterial/rag/measurement.hpp"
+#include "llmaterial/pipeline/error.hpp"
+#include "llmaterial/pipeline/identify.hpp"
 #include "llmaterial/rag/store.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::llm {
 
 /// One LLM (or embedding) server. `base_url` is `http://host:port[/prefix]`; for "openai" a
 /// trailing `/v1` is accepted (OpenAI-SDK style) and not doubled. Timeouts in seconds: connect
@@ -267,4 +269,19 @@ std::unique_ptr<rag::embedder> make_ollama_embedder(const llm_endpoint& e, int d
 /// model() = "openai:<model>". Otherwise as make_ollama_embedder.
 std::unique_ptr<rag::embedder> make_openai_embedder(const llm_endpoint& e, int dimension = 0);
 
-}  // namespace llmaterial::server
+// ---------------------------------------------------------------------------------------------
+// What the pipeline is handed (llm_factories.cpp)
+
+/// The reasoner stage for `settings`: identify_with_fallback over a copy of them (the built-in
+/// reasoner when there are none). Thread-safe.
+pipeline::reasoner make_reasoner(std::optional<llm_settings> settings);
+
+/// An embedder by name: "builtin", or "ollama" / "openai" with `endpoint` (its model is the
+/// embedding model; an OpenAI endpoint without one uses the first model the server lists, and the
+/// warning, if any, is appended to `warnings`). Errors: invalid_argument (unknown name, no
+/// endpoint), backend (model discovery failed).
+pipeline::result<std::unique_ptr<rag::embedder>> make_embedder(const std::string& name,
+                                                               const std::optional<llm_endpoint>& endpoint,
+                                                               std::vector<std::string>* warnings = nullptr);
+
+}  // namespace llmaterial::llm

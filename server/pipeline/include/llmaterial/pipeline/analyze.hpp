@@ -1,31 +1,30 @@
 #pragma once
-/// The one place where a capture becomes measured parameters: files → cfg → decode → processing →
-/// target → EM estimation → the contract JSON (conventions.md §6). The CLI and (later) the HTTP
-/// API call these functions; nothing else strings the stages together.
-#include <filesystem>
+/// The one place where a capture becomes measured parameters: capture bytes + parsed .cfg →
+/// decode → processing → target → EM estimation → an `analysis` struct. Everything here is in
+/// memory: reading files, writing maps and printing JSON happen at the edges (CLI, HTTP), which
+/// all make these same calls and so get the same numbers. Thread-safe: every call owns its state
+/// (FFTW planning is serialised inside dsp), so the daemon runs many on its worker pool.
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-#include <tl/expected.hpp>
 
 #include "llmaterial/dsp/capture.hpp"
 #include "llmaterial/dsp/em_estimation.hpp"
 #include "llmaterial/dsp/geometry.hpp"
 #include "llmaterial/dsp/radar_config.hpp"
 #include "llmaterial/dsp/target.hpp"
+#include "llmaterial/pipeline/error.hpp"
+#include "llmaterial/pipeline/image_io.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
-/// A failure a user can act on: kind (error type for JSON bodies) and one sentence.
-struct pipeline_error {
-  std::string kind;     ///< "invalid_config", "invalid_capture", "invalid_argument", "mismatch", "no_target", "io", "internal"
-  std::string message;
+/// A capture in memory: the stream's bytes (a `_Raw_0`, `_Raw_1`, … set already joined) and
+/// where it came from, for messages and the JSON. Owns its bytes.
+struct capture_data {
+  std::vector<std::byte> bytes;
+  std::string name;                ///< file path or upload name ("capture.bin")
+  std::vector<std::string> files;  ///< the files joined into the stream, in order (empty for uploads)
 };
-
-template <class T>
-using pipeline_result = tl::expected<T, pipeline_error>;
 
 /// How to read the capture bytes; unset fields come from the .cfg (default_layout).
 struct layout_request {
@@ -35,44 +34,70 @@ struct layout_request {
   bool auto_detect = false;  ///< run the formats.md §2.7 self-check and use its winner
 };
 
-/// Inputs shared by analyze and calibrate.
-struct capture_request {
-  std::filesystem::path capture;
-  std::filesystem::path cfg;
-  std::optional<std::filesystem::path> background;
+/// Where and how to look for the target: shared by analyze and calibrate so both process alike.
+struct measure_options {
   layout_request layout;
   std::optional<dsp::target_hint> hint;
   dsp::target_window window;
   dsp::target_options processing;  ///< window/hint fields inside are overridden by the above
 };
 
-struct analyze_request : capture_request {
-  std::optional<std::filesystem::path> calibration;
-  std::optional<std::filesystem::path> reference;  ///< metal object of the same shape (reference mode)
+/// Inputs of analyze beyond the capture and its config. Pointers are borrowed for the call.
+struct analyze_options {
+  measure_options measure;
+  const capture_data* background = nullptr;  ///< empty-scene capture, subtracted from every chirp
+  const capture_data* reference = nullptr;   ///< metal object of the same shape (reference mode)
+  std::optional<dsp::calibration> calibration;
+  std::string calibration_name;              ///< where the calibration came from (file, daemon id)
   std::optional<dsp::geometry_hint> geometry;
-  std::optional<std::filesystem::path> maps_dir;  ///< write RD/RA maps (PNG, .npy, CSV) here
+  bool maps = false;                         ///< also return the RD and RA maps of the last frame
 };
 
-/// A decoded capture with how it was read.
-struct loaded_capture {
-  dsp::radar_config cfg;
-  dsp::decoded_capture decoded;
-  std::vector<std::filesystem::path> files;
+/// The RD and RA power maps (linear) of one frame with their axes, and where the target is.
+struct analysis_maps {
+  map2d rd;  ///< rows range_m, cols velocity_mps
+  map2d ra;  ///< rows range_m, cols angle_deg
+  int frame = 0;
+};
+
+/// Wall-clock time of each stage, in milliseconds.
+struct stage_timings {
+  double decode_ms = 0;      ///< bytes → complex cube (capture, background, reference)
+  double dsp_ms = 0;         ///< processing chain and target measurement
+  double em_ms = 0;          ///< σ, ρ, Γ_f, ε_r with σ_PEC
+  double maps_ms = 0;
+};
+
+/// What the capture decoded as.
+struct capture_summary {
+  std::string name;
+  std::vector<std::string> files;
+  dsp::decode_report report;
   std::optional<dsp::layout_detection> detection;
 };
 
-/// Everything analyze produced.
+/// Everything analyze produced (contract_json.hpp turns it into the `analyze --json` object).
 struct analysis {
-  nlohmann::json json;          ///< {"capture", "parameters", "uncertainty", "flags", "notes"}
+  dsp::radar_config cfg;
+  capture_summary capture;
+  std::string background_name;   ///< empty = no background
+  std::string reference_name;    ///< empty = no reference
+  std::string calibration_name;  ///< empty = uncalibrated
+  std::optional<dsp::geometry_hint> geometry;
+  std::string processing_id;
   dsp::em_result em;
   dsp::target_measurement target;
+  std::optional<analysis_maps> maps;
+  stage_timings timings;
 };
 
-/// Reads and decodes a capture with `cfg`; applies the layout request.
-pipeline_result<loaded_capture> load_capture(const std::filesystem::path& path, const dsp::radar_config& cfg,
-                                             const layout_request& layout);
-/// Reads and parses a .cfg file.
-pipeline_result<dsp::radar_config> load_config(const std::filesystem::path& path);
+/// Parses .cfg text; `source` names it in messages ("radar.cfg").
+result<dsp::radar_config> parse_config(std::string_view text, const std::string& source);
+
+/// Decodes a capture with `cfg` and the layout request. Errors: invalid_capture, invalid_config.
+result<dsp::decoded_capture> decode(const capture_data& capture, const dsp::radar_config& cfg,
+                                    const layout_request& layout,
+                                    std::optional<dsp::layout_detection>* detection = nullptr);
 
 /// σ_PEC of a hinted shape by the physical-optics model, averaged over the virtual channels of
 /// `cfg` exactly as the radar measures (the `geometry` normalisation).
@@ -80,16 +105,20 @@ dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg);
 /// The same for flat faces placed by their measured azimuth, with the placement uncertainty (physics.md §7).
 dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& cfg);
 
-/// conventions.md `analyze`.
-pipeline_result<analysis> analyze(const analyze_request& request);
+/// conventions.md `analyze`. Errors: invalid_capture, invalid_config, mismatch (calibration or
+/// background that does not fit the capture's config), no_target, invalid_argument.
+result<analysis> analyze(const dsp::radar_config& cfg, const capture_data& capture, const analyze_options& options);
 
-/// conventions.md `calibrate`: measures the sphere and returns the calibration (not yet written).
-pipeline_result<dsp::calibration> calibrate(const capture_request& request, double sphere_diameter_m);
+/// conventions.md `calibrate`: measures the metal sphere (diameter in metres) and returns the
+/// calibration; `created_utc` is now and `source` the capture's name.
+result<dsp::calibration> calibrate(const dsp::radar_config& cfg, const capture_data& sphere,
+                                   const capture_data* background, const measure_options& options,
+                                   double sphere_diameter_m);
 
-/// Loads a calibration JSON file.
-pipeline_result<dsp::calibration> load_calibration(const std::filesystem::path& path);
-/// Writes a calibration JSON file atomically.
-pipeline_result<void> save_calibration(const dsp::calibration& cal, const std::filesystem::path& path);
+/// Checks that `cal` holds for captures taken with `cfg` and this processing (fingerprint).
+/// Errors: mismatch, saying which part of the RF chain differs.
+result<void> check_calibration(const dsp::calibration& cal, const dsp::radar_config& cfg,
+                               const measure_options& options, const std::string& where);
 
 /// Human-readable table of an analysis: every parameter with units and its 68 % interval.
 std::string format_table(const analysis& a);
@@ -98,4 +127,7 @@ std::string format_table(const analysis& a);
 std::optional<dsp::lane_layout> lane_layout_from_string(const std::string& s);
 std::optional<dsp::iq_order> iq_order_from_string(const std::string& s);
 
-}  // namespace llmaterial::server
+/// UTC now as "2026-12-17T10:11:12Z".
+std::string utc_now();
+
+}  // namespace llmaterial::pipeline

@@ -9,7 +9,7 @@
 #include "llmaterial/dsp/em_estimation.hpp"
 #include "llmaterial/dsp/geometry.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 /// Parses a geometry hint object (conventions.md §4). Errors name the field:
 /// "geometry.radius_m must be a number".
@@ -27,4 +27,17 @@ nlohmann::json parameters_to_json(const dsp::em_result& r);
 nlohmann::json uncertainty_to_json(const dsp::em_result& r);
 nlohmann::json flags_to_json(const dsp::em_result& r);
 
-}  // namespace llmaterial::server
+struct analysis;
+struct stage_timings;
+struct map2d;
+/// The `analyze --json` object (conventions.md §6): capture, parameters, uncertainty, flags, notes.
+nlohmann::json analysis_to_json(const analysis& a);
+/// The flags object with background_subtracted.
+nlohmann::json flags_to_json(const analysis& a);
+/// {"decode", "dsp", "em", "maps"} in milliseconds.
+nlohmann::json timings_to_json(const stage_timings& t);
+/// A map downsampled (max-pooled) to at most max_rows × max_cols, in dB:
+/// {"shape": [rows, cols], "unit": "dB", "rows": {"label", "values"}, "cols": {...}, "values": [[...]]}.
+nlohmann::json map_to_json(const map2d& m, int max_rows = 128, int max_cols = 64);
+
+}  // namespace llmaterial::pipeline

@@ -8,7 +8,9 @@
 
 #include <tl/expected.hpp>
 
-namespace llmaterial::server {
+#include "llmaterial/pipeline/analyze.hpp"
+
+namespace llmaterial::pipeline {
 
 /// A capture stream and the files it came from.
 struct capture_bytes {
@@ -32,4 +34,17 @@ tl::expected<capture_bytes, std::string> read_capture_files(const std::filesyste
 tl::expected<void, std::string> write_file_atomic(const std::filesystem::path& path, const void* data,
                                                   std::size_t size);
 
-}  // namespace llmaterial::server
+// ---- The CLI's (and replay's) file edge of the typed pipeline: files in, structs out.
+
+/// read_capture_files as capture_data (name = the path). Errors: io.
+result<capture_data> read_capture(const std::filesystem::path& path);
+/// Reads and parses a .cfg file. Errors: io, invalid_config (with the line).
+result<dsp::radar_config> read_config(const std::filesystem::path& path);
+/// Loads a calibration JSON file. Errors: io, invalid_argument naming the field.
+result<dsp::calibration> read_calibration(const std::filesystem::path& path);
+/// Writes a calibration JSON file atomically. Errors: io.
+result<void> write_calibration(const dsp::calibration& cal, const std::filesystem::path& path);
+/// Writes rd_map and ra_map as PNG, .npy and CSV into `dir` (created). Errors: io.
+result<void> write_maps(const std::filesystem::path& dir, const analysis_maps& maps);
+
+}  // namespace llmaterial::pipeline

@@ -1,37 +1,31 @@
 #pragma once
 /// The second half of the pipeline: analysis → measurement → retrieval query → hybrid search over
-/// the knowledge base → reasoner (built-in, or an LLM with fallback) → identification JSON
-/// (conventions.md §6 `identify --json`). Also the knowledge-base plumbing the CLI and daemon share.
+/// the knowledge base → reasoner → identification (conventions.md §6 `identify --json`). Also the
+/// knowledge-base plumbing the CLI and the daemon share. The reasoner and the embedder are handed
+/// in (llm::make_reasoner, llm::make_embedder), so this layer never opens a socket.
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "llmaterial/pipeline/analyze.hpp"
 #include "llmaterial/rag/embedder.hpp"
 #include "llmaterial/rag/identification.hpp"
 #include "llmaterial/rag/measurement.hpp"
 #include "llmaterial/rag/store.hpp"
-#include "llmaterial/server/llm.hpp"
-#include "llmaterial/server/pipeline.hpp"
 
-namespace llmaterial::server {
-
-/// Where the knowledge base lives and how it embeds.
-struct kb_options {
-  std::filesystem::path db;        ///< empty = default_kb_path()
-  bool builtin_docs = true;        ///< make sure the shipped kb_docs are in it (a no-op when unchanged)
-  std::string embedder = "builtin";///< builtin | ollama | openai
-  std::optional<llm_endpoint> embed_endpoint;  ///< for ollama/openai embedders (model = embedding model)
-  rag::retrieval_options retrieval;
-};
+namespace llmaterial::pipeline {
 
 /// $LLMATERIAL_KB, else $XDG_DATA_HOME/llmaterial/kb.sqlite, else ~/.local/share/llmaterial/kb.sqlite.
 std::filesystem::path default_kb_path();
 
-/// An open knowledge base with its embedder.
+/// An open knowledge base with its embedder. Not thread-safe (one owner: the CLI, or the
+/// daemon's serial database executor).
 struct knowledge_base {
   rag::knowledge_store store;
   std::unique_ptr<rag::embedder> embedder;
@@ -39,36 +33,58 @@ struct knowledge_base {
   std::vector<std::string> warnings;
 };
 
-/// Opens (creating directories and the file as needed) and loads the shipped documents.
-pipeline_result<knowledge_base> open_knowledge_base(const kb_options& options);
+/// Opens `path` (":memory:" for tests; parent directories are created), takes ownership of
+/// `embedder`, and loads the shipped documents when `builtin_docs` (a no-op when unchanged).
+/// Errors: io, storage, mismatch (the store embeds with another model).
+result<knowledge_base> open_knowledge_base(const std::filesystem::path& path, std::unique_ptr<rag::embedder> embedder,
+                                           bool builtin_docs = true);
 
-/// Adds a file to the knowledge base (parse, chunk, embed, one transaction).
-pipeline_result<rag::ingest_report> add_file(knowledge_base& kb, const std::filesystem::path& file);
+/// Adds a document (parse, chunk, embed, one transaction). `name` is the file name shown in
+/// citations. Errors: invalid_document, mismatch, backend, storage.
+result<rag::ingest_report> add_document(knowledge_base& kb, std::span<const std::byte> bytes, const std::string& name);
 
-struct identify_request : analyze_request {
+/// The reasoner stage: turns a measurement and the retrieved hits (`rag` = whether they came from
+/// retrieval) into an identification. Must be callable from several threads at once.
+using reasoner = std::function<rag::identification(const rag::measurement&, std::span<const rag::hit>, bool rag)>;
+/// rag::builtin_identify: offline, deterministic.
+reasoner builtin_reasoner();
+
+struct identify_options {
   bool rag = true;                  ///< false = --no-rag: the reasoner sees no retrieved chunks
-  std::string llm = "builtin";      ///< builtin | ollama | openai
-  llm_settings llm_config;          ///< endpoints for ollama/openai
-  kb_options kb;
+  rag::retrieval_options retrieval;
 };
 
-struct identify_result {
-  nlohmann::json json;              ///< the analysis JSON plus "identification"
+/// What identify produced, beside the analysis it reasoned on.
+struct identification_result {
   rag::identification id;
   std::vector<rag::hit> hits;
   std::string query;
-  std::optional<analysis> measured;  ///< the DSP result when identify ran the analysis itself
+  double retrieval_ms = 0;
+  double reasoning_ms = 0;
 };
 
-/// analyze + identify, opening the knowledge base from request.kb.
-pipeline_result<identify_result> identify(const identify_request& request);
-/// The same with an already-open knowledge base (eval, the daemon); `kb` may be null with rag = false.
-pipeline_result<identify_result> identify_with(knowledge_base* kb, const identify_request& request);
-/// Reasoning on an existing analysis (no DSP): retrieval + reasoner.
-pipeline_result<identify_result> identify_analysis(knowledge_base* kb, const nlohmann::json& analysis_json,
-                                                   const identify_request& request);
+/// The measurement the reasoners see, from an analysis (the same values as its JSON).
+rag::measurement measurement_of(const analysis& a);
+
+/// Retrieval (when options.rag; `kb` may be null otherwise) + reasoning on an analysis.
+/// Errors: invalid_argument (rag without a knowledge base), and those of hybrid_search.
+result<identification_result> identify(const analysis& a, knowledge_base* kb, const identify_options& options,
+                                       const reasoner& reason);
+/// The same on an analysis JSON read back from a file (eval of stored analyses).
+result<identification_result> identify_measurement(const rag::measurement& m, knowledge_base* kb,
+                                                   const identify_options& options, const reasoner& reason);
+
+/// The `identification` object of `identify --json`: rag::to_json plus `query` and `retrieved`
+/// (every hit with score and its rank in each list).
+nlohmann::json identification_to_json(const identification_result& r);
+
+/// The passage of a chunk that matched a search: the window of about `width` characters around
+/// the sentence holding the most distinct query words (case-insensitive, words of 3+ letters),
+/// with each occurrence marked **like this** (Markdown); "…" where it was cut. The chunk's start
+/// when no word occurs (a vector or fact match).
+std::string matching_passage(std::string_view text, std::string_view query, std::size_t width = 240);
 
 /// Readable summary of an identification (material, category, confidence, steps, citations).
-std::string format_identification(const identify_result& r);
+std::string format_identification(const identification_result& r);
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::pipeline

@@ -8,7 +8,7 @@
 
 #include <tl/expected.hpp>
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 /// A row-major map: rows × cols values with the physical axis of each dimension.
 struct map2d {
@@ -33,4 +33,4 @@ tl::expected<void, std::string> write_npy(const std::filesystem::path& path, con
 /// CSV: a header row with the column axis, then one row per map row starting with its axis value.
 tl::expected<void, std::string> write_csv(const std::filesystem::path& path, const map2d& map);
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::pipeline

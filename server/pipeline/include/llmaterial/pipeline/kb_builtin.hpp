@@ -3,7 +3,7 @@
 #include <string_view>
 #include <vector>
 
-namespace llmaterial::server {
+namespace llmaterial::pipeline {
 
 struct builtin_document {
   std::string_view name;  ///< file name, e.g. "glass_vs_ceramic.md"
@@ -12,4 +12,4 @@ struct builtin_document {
 
 const std::vector<builtin_document>& builtin_documents();
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::pipeline

@@ -16,7 +16,7 @@
 #include "llmaterial/dsp/radar_config.hpp"
 #include "llmaterial/dsp/simulator.hpp"
 
-namespace llmaterial::server {
+namespace llmaterial::sim {
 
 /// A scene as read from scene JSON: the radar configuration text plus the simulator scene.
 struct scene_spec {
@@ -103,4 +103,4 @@ tl::expected<dataset_summary, std::string> write_object_dataset(const scene_spec
                                                                 const std::filesystem::path& out_dir,
                                                                 const write_options& options = {});
 
-}  // namespace llmaterial::server
+}  // namespace llmaterial::sim

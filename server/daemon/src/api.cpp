@@ -1,0 +1,911 @@
+// The daemon's routes (docs/api.md). handle() runs on an io thread and only parses and routes:
+// DSP work goes to the worker pool, SQLite to the one database thread, replies back through
+// reply_fn. Every route's failure goes through error_reply: {"error": {"type", "message"}}.
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include <spdlog/spdlog.h>
+
+#include "daemon_internal.hpp"
+#include "llmaterial/daemon/multipart.hpp"
+#include "llmaterial/dsp/simulator.hpp"
+#include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/rag/sha256.hpp"
+
+namespace llmaterial::daemon::detail {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using pipeline::error;
+using pipeline::error_kind;
+
+unsigned http_status(error_kind kind) noexcept {
+  switch (kind) {
+    case error_kind::invalid_argument: return 400;
+    case error_kind::invalid_config: return 422;
+    case error_kind::invalid_capture: return 422;
+    case error_kind::invalid_document: return 415;
+    case error_kind::mismatch: return 409;
+    case error_kind::no_target: return 422;
+    case error_kind::not_found: return 404;
+    case error_kind::io: return 500;
+    case error_kind::storage: return 500;
+    case error_kind::backend: return 502;
+    case error_kind::unavailable: return 503;
+    case error_kind::too_large: return 413;
+    case error_kind::unauthorized: return 401;
+    case error_kind::method_not_allowed: return 405;
+    case error_kind::internal: return 500;
+  }
+  return 500;
+}
+
+http_reply json_reply(unsigned status, const json& body) {
+  http_reply r;
+  r.status = status;
+  r.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+  return r;
+}
+
+json error_json(const error& e) {
+  return {{"type", std::string(pipeline::to_string(e.kind))}, {"message", e.text()}};
+}
+
+http_reply error_reply(const error& e) {
+  if (e.kind == error_kind::storage || e.kind == error_kind::internal) {
+    // The detail (file paths, SQLite's words) goes to the log, not to a client.
+    spdlog::error("{}: {}", pipeline::to_string(e.kind), e.text());
+    return json_reply(http_status(e.kind), {{"error", {{"type", std::string(pipeline::to_string(e.kind))},
+                                                       {"message", e.kind == error_kind::storage ? "the daemon's database failed (see its log)"
+                                                                                                 : "internal error (see the daemon's log)"}}}});
+  }
+  http_reply r = json_reply(http_status(e.kind), {{"error", error_json(e)}});
+  if (e.kind == error_kind::unavailable) r.headers.emplace_back("Retry-After", "5");
+  return r;
+}
+
+namespace {
+
+std::string hash_of(std::string_view bytes) {
+  return rag::detail::sha256_hex({reinterpret_cast<const std::byte*>(bytes.data()), bytes.size()});
+}
+
+/// A whole decimal integer in [lo, hi] (no trailing garbage: "10abc" is refused).
+std::optional<long long> parse_int(const std::string& text, long long lo, long long hi) {
+  if (text.empty() || text.size() > 18) return std::nullopt;
+  char* end = nullptr;
+  errno = 0;
+  const long long v = std::strtoll(text.c_str(), &end, 10);
+  if (errno || !end || *end != '\0' || v < lo || v > hi) return std::nullopt;
+  return v;
+}
+
+std::optional<double> parse_number(const std::string& text) {
+  if (text.empty() || text.size() > 40) return std::nullopt;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (!end || *end != '\0' || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+pipeline::capture_data to_capture(const multipart_part& p, const std::string& fallback_name) {
+  pipeline::capture_data c;
+  const auto* b = reinterpret_cast<const std::byte*>(p.data.data());
+  c.bytes.assign(b, b + p.data.size());
+  c.name = p.filename && !p.filename->empty() ? *p.filename : fallback_name;
+  return c;
+}
+
+pipeline::result<json> parse_json_field(const multipart_part* p, const char* field) {
+  if (!p) return json(nullptr);
+  json j = json::parse(p->data, nullptr, false);
+  if (j.is_discarded()) return pipeline::fail(error_kind::invalid_argument, "is not valid JSON", std::string("field '") + field + "'");
+  return j;
+}
+
+/// Everything an /analyze or /identify request asked for, parsed and validated on the io thread.
+struct measurement_request {
+  pipeline::capture_data capture;
+  std::string cfg_text;
+  std::string cfg_name;
+  std::optional<pipeline::capture_data> background;
+  std::optional<pipeline::capture_data> reference;  ///< metal object of the same shape (reference mode)
+  std::optional<dsp::geometry_hint> geometry;
+  std::string model;                        ///< options.model: another model of the daemon's LLM backend
+  std::optional<long long> calibration_id;  ///< explicit; otherwise the active one
+  pipeline::measure_options measure;
+  bool rag = true;
+  int top_k = 6;
+  json input_hashes = json::object();
+  bool async = false;
+};
+
+const std::vector<std::string> kAllowedOptions = {"rag", "llm", "model", "layout", "iq", "top_k", "target_range_m",
+                                                  "target_angle_deg", "min_range_m", "max_range_m", "max_angle_deg", "doa"};
+
+const std::vector<std::string> kMeasureOptions = {"layout", "iq", "target_range_m", "target_angle_deg", "min_range_m",
+                                                  "max_range_m", "max_angle_deg", "doa"};
+
+/// The options that say how to read a capture and where to look (shared by /analyze, /identify
+/// and /calibrations). Errors name the option.
+pipeline::result<void> apply_measure_options(const json& o, pipeline::measure_options& measure) {
+  auto number = [&](const char* key, double& out) -> pipeline::result<bool> {
+    if (!o.contains(key)) return false;
+    if (!o[key].is_number() || !std::isfinite(o[key].get<double>()))
+      return pipeline::fail(error_kind::invalid_argument, std::string(key) + " must be a finite number", "field 'options'");
+    out = o[key].get<double>();
+    return true;
+  };
+  if (o.contains("layout")) {
+    const std::string l = o["layout"].is_string() ? o["layout"].get<std::string>() : "";
+    if (l == "auto") measure.layout.auto_detect = true;
+    else if (auto lane = pipeline::lane_layout_from_string(l)) measure.layout.lanes = lane;
+    else return pipeline::fail(error_kind::invalid_argument, "layout must be raw, delaned or auto", "field 'options'");
+  }
+  if (o.contains("iq")) {
+    auto iq = pipeline::iq_order_from_string(o["iq"].is_string() ? o["iq"].get<std::string>() : "");
+    if (!iq) return pipeline::fail(error_kind::invalid_argument, "iq must be i-first or q-first", "field 'options'");
+    measure.layout.iq = iq;
+  }
+  if (o.contains("doa")) {
+    const std::string d = o["doa"].is_string() ? o["doa"].get<std::string>() : "";
+    if (d != "capon" && d != "bartlett") return pipeline::fail(error_kind::invalid_argument, "doa must be capon or bartlett", "field 'options'");
+    measure.processing.measure.angle_method = d == "bartlett" ? dsp::doa_method::bartlett : dsp::doa_method::capon;
+  }
+  double v = 0;
+  dsp::target_hint hint;
+  auto got = number("target_range_m", v);
+  if (!got) return tl::unexpected(got.error());
+  if (*got) {
+    if (!(v > 0)) return pipeline::fail(error_kind::invalid_argument, "target_range_m must be positive", "field 'options'");
+    hint.range_m = v;
+    measure.hint = hint;
+  }
+  got = number("target_angle_deg", v);
+  if (!got) return tl::unexpected(got.error());
+  if (*got) {
+    if (!measure.hint) return pipeline::fail(error_kind::invalid_argument, "target_angle_deg needs target_range_m", "field 'options'");
+    measure.hint->angle_deg = v;
+  }
+  double max_angle = 60;
+  for (auto [key, dst] : {std::pair{"min_range_m", &measure.window.min_range_m}, std::pair{"max_range_m", &measure.window.max_range_m},
+                          std::pair{"max_angle_deg", &max_angle}}) {
+    got = number(key, *dst);
+    if (!got) return tl::unexpected(got.error());
+  }
+  if (!(measure.window.min_range_m >= 0) || !(measure.window.max_range_m > measure.window.min_range_m))
+    return pipeline::fail(error_kind::invalid_argument, "the search window needs 0 <= min_range_m < max_range_m", "field 'options'");
+  if (!(max_angle > 0 && max_angle <= 90)) return pipeline::fail(error_kind::invalid_argument, "max_angle_deg must be in (0, 90]", "field 'options'");
+  measure.window.min_angle_deg = -max_angle;
+  measure.window.max_angle_deg = max_angle;
+  return {};
+}
+
+pipeline::result<measurement_request> parse_measurement(const http_in& in, bool identify, const daemon_settings& settings) {
+  auto boundary = multipart_boundary(in.content_type);
+  if (!boundary) {
+    error e{error_kind::invalid_argument, "send multipart/form-data with a 'capture' file field (" + boundary.error().message + ")", ""};
+    return tl::unexpected(e);
+  }
+  multipart_limits limits;
+  limits.max_total_bytes = settings.body_limit_bytes;
+  auto parts = parse_multipart(in.body, in.content_type, limits);
+  if (!parts) return pipeline::fail(error_kind::invalid_argument, parts.error().message + " (byte " + std::to_string(parts.error().offset) + ")");
+  for (const auto& p : *parts) {
+    static const std::vector<std::string> known = {"capture", "config", "background", "reference", "geometry", "calibration", "options"};
+    if (std::find(known.begin(), known.end(), p.name) == known.end())
+      return pipeline::fail(error_kind::invalid_argument,
+                            "unknown form field '" + p.name + "' (capture, config, background, reference, geometry, calibration, options)");
+  }
+  for (std::size_t i = 0; i < parts->size(); ++i)
+    for (std::size_t k = i + 1; k < parts->size(); ++k)
+      if ((*parts)[i].name == (*parts)[k].name)
+        return pipeline::fail(error_kind::invalid_argument, "is given more than once", "field '" + (*parts)[i].name + "'");
+  measurement_request r;
+  const auto* cap = find_part(*parts, "capture");
+  if (!cap) return pipeline::fail(error_kind::invalid_argument, "the form field 'capture' (the DCA1000 capture file) is required");
+  if (cap->data.empty()) return pipeline::fail(error_kind::invalid_capture, "the capture is empty (0 bytes)", "field 'capture'");
+  r.capture = to_capture(*cap, "capture.bin");
+  r.input_hashes["capture"] = hash_of(cap->data);
+  if (const auto* c = find_part(*parts, "config")) {
+    r.cfg_text = c->data;
+    r.cfg_name = c->filename && !c->filename->empty() ? *c->filename : "config";
+  } else {
+    r.cfg_text = std::string(dsp::paper_radar_cfg_text());
+    r.cfg_name = "iwr6843isk_paper.cfg (default)";
+  }
+  r.input_hashes["config"] = hash_of(r.cfg_text);
+  if (const auto* b = find_part(*parts, "background")) {
+    if (b->data.empty()) return pipeline::fail(error_kind::invalid_capture, "the background capture is empty (0 bytes)", "field 'background'");
+    r.background = to_capture(*b, "background.bin");
+    r.input_hashes["background"] = hash_of(b->data);
+  }
+  if (const auto* ref = find_part(*parts, "reference")) {
+    if (ref->data.empty()) return pipeline::fail(error_kind::invalid_capture, "the reference capture is empty (0 bytes)", "field 'reference'");
+    r.reference = to_capture(*ref, "reference.bin");
+    r.input_hashes["reference"] = hash_of(ref->data);
+  }
+  auto geometry = parse_json_field(find_part(*parts, "geometry"), "geometry");
+  if (!geometry) return tl::unexpected(geometry.error());
+  if (!geometry->is_null()) {
+    auto g = pipeline::geometry_from_json(*geometry);
+    if (!g) return pipeline::fail(error_kind::invalid_argument, g.error(), "field 'geometry'");
+    r.geometry = *g;
+    r.input_hashes["geometry"] = hash_of(find_part(*parts, "geometry")->data);
+  }
+  if (const auto* c = find_part(*parts, "calibration")) {
+    std::string t = c->data;
+    while (!t.empty() && std::isspace(static_cast<unsigned char>(t.back()))) t.pop_back();
+    const auto id = parse_int(t, 1, (1LL << 53));
+    if (!id)
+      return pipeline::fail(error_kind::invalid_argument, "must be a calibration id from GET /calibrations (got '" + t.substr(0, 40) + "')",
+                            "field 'calibration'");
+    r.calibration_id = *id;
+  }
+  auto options = parse_json_field(find_part(*parts, "options"), "options");
+  if (!options) return tl::unexpected(options.error());
+  if (!options->is_null()) {
+    const json& o = *options;
+    if (!o.is_object()) return pipeline::fail(error_kind::invalid_argument, "must be a JSON object", "field 'options'");
+    for (const auto& [k, v] : o.items())
+      if (std::find(kAllowedOptions.begin(), kAllowedOptions.end(), k) == kAllowedOptions.end())
+        return pipeline::fail(error_kind::invalid_argument, "unknown option '" + k + "'", "field 'options'");
+    if (o.contains("rag")) {
+      if (!o["rag"].is_boolean()) return pipeline::fail(error_kind::invalid_argument, "rag must be true or false", "field 'options'");
+      r.rag = o["rag"].get<bool>();
+    }
+    if (o.contains("top_k")) {
+      if (!o["top_k"].is_number_integer() || o["top_k"].get<int>() < 1 || o["top_k"].get<int>() > 50)
+        return pipeline::fail(error_kind::invalid_argument, "top_k must be an integer 1..50", "field 'options'");
+      r.top_k = o["top_k"].get<int>();
+    }
+    if (o.contains("model")) {
+      if (!o["model"].is_string() || o["model"].get<std::string>().empty() || o["model"].get<std::string>().size() > 200)
+        return pipeline::fail(error_kind::invalid_argument, "model must be a model name", "field 'options'");
+      if (settings.llm_backend == "builtin")
+        return pipeline::fail(error_kind::invalid_argument, "model needs an LLM backend; the daemon runs the built-in reasoner (start it with --llm)",
+                              "field 'options'");
+      r.model = o["model"].get<std::string>();
+    }
+    if (o.contains("llm") && (!o["llm"].is_string() || o["llm"].get<std::string>() != settings.llm_backend))
+      return pipeline::fail(error_kind::invalid_argument,
+                            "llm '" + o["llm"].dump() + "' is not the daemon's backend (" + settings.llm_backend +
+                                "); start the daemon with --llm to change it",
+                            "field 'options'");
+    if (auto m = apply_measure_options(o, r.measure); !m) return tl::unexpected(m.error());
+  }
+  if (!identify && (options->is_object()) && (options->contains("rag") || options->contains("top_k") || options->contains("model")))
+    return pipeline::fail(error_kind::invalid_argument, "rag, top_k and model are options of /identify, not /analyze", "field 'options'");
+  return r;
+}
+
+json calibration_summary(const calibration_record& c, std::optional<long long> active) {
+  return json{{"id", c.id}, {"name", c.name}, {"k_m2", c.k_m2}, {"fingerprint", c.fingerprint},
+              {"created_utc", c.created_utc}, {"active", active && *active == c.id},
+              {"calibration", c.calibration}};
+}
+
+json document_json(const rag::document_info& d) {
+  return json{{"id", d.id}, {"name", d.name}, {"title", d.title}, {"format", d.format}, {"pages", d.pages},
+              {"chunks", d.chunks}, {"status", "indexed"}, {"added", d.added_utc}, {"builtin", d.builtin},
+              {"content_hash", d.content_hash}};
+}
+
+error from_store(const store_error& e) {
+  switch (e.what) {
+    case store_error::kind::not_found: return {error_kind::not_found, e.message, ""};
+    case store_error::kind::invalid_argument: return {error_kind::invalid_argument, e.message, ""};
+    case store_error::kind::storage: break;
+  }
+  return {error_kind::storage, e.message, ""};
+}
+
+std::optional<long long> id_from(const std::string& path, const std::string& prefix) {
+  if (path.size() <= prefix.size() || path.compare(0, prefix.size(), prefix) != 0) return std::nullopt;
+  const std::string rest = path.substr(prefix.size());
+  if (rest.empty() || rest.size() > 18 || !std::all_of(rest.begin(), rest.end(), ::isdigit)) return std::nullopt;
+  return std::stoll(rest);
+}
+
+std::string content_type_of(const fs::path& p) {
+  const std::string ext = p.extension().string();
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".png") return "image/png";
+  if (ext == ".ico") return "image/x-icon";
+  if (ext == ".json") return "application/json";
+  return "application/octet-stream";
+}
+
+}  // namespace
+
+api::api(daemon_state& s) : s_(s) {}
+
+bool api::authorized(const std::string& authorization, const std::string& cookie) const {
+  const std::string& token = s_.settings.token;
+  if (token.empty()) return true;
+  auto equal = [&token](std::string_view given) {
+    // Constant time in the token's length: every byte is compared whatever the first mismatch.
+    unsigned diff = static_cast<unsigned>(given.size() ^ token.size());
+    for (std::size_t i = 0; i < token.size(); ++i) diff |= static_cast<unsigned char>(token[i]) ^ static_cast<unsigned char>(i < given.size() ? given[i] : 0);
+    return diff == 0;
+  };
+  if (authorization.rfind("Bearer ", 0) == 0 && equal(std::string_view(authorization).substr(7))) return true;
+  // Cookie: "a=b; llmaterial_token=T; c=d" — the pair named exactly llmaterial_token.
+  std::string_view rest = cookie;
+  while (!rest.empty()) {
+    const auto semi = rest.find(';');
+    std::string_view pair = rest.substr(0, semi);
+    while (!pair.empty() && pair.front() == ' ') pair.remove_prefix(1);
+    if (pair.rfind("llmaterial_token=", 0) == 0 && equal(pair.substr(17))) return true;
+    if (semi == std::string_view::npos) break;
+    rest.remove_prefix(semi + 1);
+  }
+  return false;
+}
+
+void api::handle(http_in in, reply_fn reply) {
+  auto& s = s_;
+  const std::string& m = in.method;
+  const std::string& p = in.path;
+  auto method_not_allowed = [&](const char* allow) {
+    http_reply r = error_reply({error_kind::method_not_allowed, m + " is not allowed here (allowed: " + allow + ")", p});
+    r.headers.emplace_back("Allow", allow);
+    reply(std::move(r));
+  };
+  auto on_db = [&s, reply](auto fn) {
+    // SQLite work on its own thread; the io thread goes back to serving.
+    boost::asio::post(s.db_thread, [fn = std::move(fn), reply]() mutable {
+      try {
+        reply(fn());
+      } catch (const std::exception& e) {
+        reply(error_reply({error_kind::internal, e.what(), ""}));
+      }
+    });
+  };
+
+  // ---- health and metrics
+  if (p == "/healthz") {
+    if (m != "GET") return method_not_allowed("GET");
+    const bool pub = in.query.count("_public") > 0;
+    json j{{"status", s.stopping ? "stopping" : "ok"}, {"version", LLMATERIAL_VERSION}};
+    if (pub) return reply(json_reply(200, j));  // without the token: only that much
+    // Store figures on the database thread, the LLM probe on a worker (never on the SQLite thread).
+    boost::asio::post(s.workers, [&s, j, reply]() mutable {
+      s.on_db([&s, &j] {
+        auto docs = s.kb->store.list_documents();
+        j["documents"] = docs ? json(docs->size()) : json(nullptr);
+        j["chunks"] = s.kb->store.chunk_count();
+        auto active = s.history->active_calibration();
+        j["active_calibration"] = active && *active ? json(**active) : json(nullptr);
+        return 0;
+      });
+      j["uptime_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.started).count();
+      j["llm"] = {{"backend", s.settings.llm_backend}};
+      bool any = s.settings.llm_backend == "builtin";
+      for (const auto& e : s.settings.llm.endpoints) {
+        if (any) break;
+        llm::llm_endpoint quick = e;
+        quick.connect_timeout_s = std::min(quick.connect_timeout_s, 2.0);
+        any = llm::check_health(quick).has_value();
+      }
+      j["llm"]["reachable"] = any;
+      j["jobs_in_flight"] = s.jobs_in_flight.load();
+      j["workers"] = s.settings.workers;
+      reply(json_reply(200, j));
+    });
+    return;
+  }
+  if (p == "/metrics") {
+    if (m != "GET") return method_not_allowed("GET");
+    http_reply r;
+    r.content_type = std::string(metrics_content_type);
+    r.body = s.metrics.render();
+    return reply(std::move(r));
+  }
+  if (p == "/openapi.json") {
+    if (m != "GET") return method_not_allowed("GET");
+    std::ifstream f(fs::path(s.web_dir).parent_path() / "docs" / "openapi.json");
+    if (!f) f.open(fs::path(s.web_dir) / "openapi.json");
+    std::ostringstream os;
+    os << f.rdbuf();
+    if (!f) return reply(error_reply({error_kind::not_found, "openapi.json is not installed", s.web_dir}));
+    http_reply r;
+    r.body = os.str();
+    return reply(std::move(r));
+  }
+
+  // ---- analyze / identify
+  if (p == "/analyze" || p == "/identify") {
+    if (m != "POST") return method_not_allowed("POST");
+    const bool identify = p == "/identify";
+    bool async = false;
+    if (in.query.count("async")) {
+      const std::string& a = in.query["async"];
+      if (a != "true" && a != "false" && a != "1" && a != "0")
+        return reply(error_reply({error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", p}));
+      async = a == "true" || a == "1";
+    }
+    auto req = parse_measurement(in, identify, s.settings);
+    if (!req) return reply(error_reply(req.error()));
+    if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
+    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
+      s.jobs_in_flight.fetch_sub(1);
+      return reply(error_reply({error_kind::unavailable,
+                                "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
+    }
+    const std::string job_id = s.job_prefix + std::to_string(s.next_job.fetch_add(1));
+    {
+      std::lock_guard lk(s.jobs_mu);
+      job fresh;
+      fresh.id = job_id;
+      fresh.kind = identify ? "identify" : "analyze";
+      s.jobs[job_id] = std::move(fresh);
+      s.job_order.push_back(job_id);
+      while (s.job_order.size() > daemon_state::max_kept_jobs) {
+        s.jobs.erase(s.job_order.front());
+        s.job_order.pop_front();
+      }
+    }
+    s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).inc();
+    auto set_state = [&s, job_id](const std::string& state, const std::string& stage, const json& result, const json& err) {
+      json msg{{"job", job_id}, {"state", state}, {"stage", stage}};
+      {
+        std::lock_guard lk(s.jobs_mu);
+        auto it = s.jobs.find(job_id);
+        if (it != s.jobs.end()) {
+          it->second.state = state;
+          it->second.stage = stage;
+          if (!result.is_null()) it->second.result = result;
+          if (!err.is_null()) it->second.error = err;
+        }
+      }
+      if (!err.is_null()) msg["error"] = err;
+      const bool final = state == "done" || state == "failed";
+      s.hub.broadcast("job", msg, final ? msg_priority::must_deliver : msg_priority::normal);
+    };
+    set_state("queued", "", nullptr, nullptr);
+    auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply]() {
+      const auto t0 = std::chrono::steady_clock::now();
+      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).dec();
+      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
+      auto finish = [&](http_reply r) {
+        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).dec();
+        s.jobs_in_flight.fetch_sub(1);
+        if (!async) reply(std::move(r));
+      };
+      auto fail_job = [&](const error& e) {
+        const http_reply r = error_reply(e);
+        set_state("failed", "", nullptr, json::parse(r.body)["error"]);
+        finish(r);
+      };
+      try {
+        set_state("running", "decode", nullptr, nullptr);
+        auto cfg = pipeline::parse_config(req->cfg_text, req->cfg_name);
+        if (!cfg) return fail_job(cfg.error());
+        pipeline::analyze_options ao;
+        ao.measure = req->measure;
+        ao.background = req->background ? &*req->background : nullptr;
+        ao.reference = req->reference ? &*req->reference : nullptr;
+        ao.geometry = req->geometry;
+        ao.maps = true;
+        // The calibration: the one named, else the active one (none = uncalibrated, flagged).
+        auto cal = s.on_db([&s, id = req->calibration_id]() -> pipeline::result<std::optional<calibration_record>> {
+          std::optional<long long> use = id;
+          if (!use) {
+            auto a = s.history->active_calibration();
+            if (!a) return tl::unexpected(from_store(a.error()));
+            use = *a;
+          }
+          if (!use) return std::optional<calibration_record>{};
+          auto c = s.history->get_calibration(*use);
+          if (!c) return tl::unexpected(from_store(c.error()));
+          return std::optional<calibration_record>(std::move(*c));
+        });
+        if (!cal) return fail_job(cal.error());
+        if (*cal) {
+          auto c = pipeline::calibration_from_json((*cal)->calibration, "calibration " + std::to_string((*cal)->id));
+          if (!c) return fail_job({error_kind::internal, c.error(), ""});
+          ao.calibration = std::move(*c);
+          ao.calibration_name = "calibration " + std::to_string((*cal)->id) + " (" + (*cal)->name + ")";
+          req->input_hashes["calibration"] = hash_of((*cal)->calibration.dump());
+        }
+        set_state("running", "dsp", nullptr, nullptr);
+        auto a = pipeline::analyze(*cfg, req->capture, ao);
+        if (!a) return fail_job(a.error());
+        s.metrics.histogram("llmaterial_dsp_ms_per_frame", "DSP time per frame", {0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 25, 100})
+            .with({})
+            .observe(a->timings.dsp_ms / std::max<std::size_t>(1, a->capture.report.frames));
+        json out = pipeline::analysis_to_json(*a);
+        json params = {{"job", job_id}, {"parameters", out["parameters"]}, {"uncertainty", out["uncertainty"]}, {"flags", out["flags"]}};
+        s.hub.broadcast("parameters", params, msg_priority::normal);
+        if (a->maps) {
+          s.hub.broadcast("maps", {{"job", job_id}, {"rd", pipeline::map_to_json(a->maps->rd)}, {"ra", pipeline::map_to_json(a->maps->ra)},
+                                   {"target", {{"range_m", a->em.range_m}, {"angle_deg", a->em.angle_deg}, {"velocity_mps", a->em.velocity_mps}}}},
+                          msg_priority::bulk);
+        }
+        json timings = pipeline::timings_to_json(a->timings);
+        identification_record rec;
+        rec.kind = identify ? "identify" : "analyze";
+        if (identify) {
+          set_state("running", "retrieval", nullptr, nullptr);
+          pipeline::identify_options io;
+          io.rag = req->rag;
+          io.retrieval.k = req->top_k;
+          // Retrieval on the database thread (the store has one owner); reasoning on this worker,
+          // so a slow LLM never holds SQLite.
+          const rag::measurement meas = pipeline::measurement_of(*a);
+          auto retrieved = s.on_db([&s, &meas, io]() {
+            pipeline::identify_options only_retrieve = io;
+            return pipeline::identify_measurement(meas, &*s.kb, only_retrieve, [](const rag::measurement&, std::span<const rag::hit>, bool) {
+              return rag::identification{};
+            });
+          });
+          if (!retrieved) return fail_job(retrieved.error());
+          set_state("running", "reasoning", nullptr, nullptr);
+          const auto r0 = std::chrono::steady_clock::now();
+          if (req->model.empty()) {
+            retrieved->id = s.reason(meas, retrieved->hits, io.rag);
+          } else {  // options.model: the daemon's endpoints with another model
+            llm::llm_settings other = s.settings.llm;
+            for (auto& e : other.endpoints) e.model = req->model;
+            retrieved->id = llm::make_reasoner(other)(meas, retrieved->hits, io.rag);
+          }
+          retrieved->reasoning_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - r0).count();
+          if (!retrieved->id.warnings.empty())
+            s.metrics.counter("llmaterial_llm_errors_total", "Identifications with LLM warnings (fallback, truncation)").with({}).inc();
+          out["identification"] = pipeline::identification_to_json(*retrieved);
+          timings["retrieval"] = retrieved->retrieval_ms;
+          timings["reasoning"] = retrieved->reasoning_ms;
+          rec.backend = retrieved->id.backend;
+          rec.material = retrieved->id.material;
+          rec.category = retrieved->id.category;
+          rec.confidence = retrieved->id.confidence;
+        }
+        timings["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        set_state("running", "storing", nullptr, nullptr);
+        out["job"] = job_id;
+        out["timings_ms"] = timings;
+        out["input_hashes"] = req->input_hashes;
+        rec.input_hashes = req->input_hashes;
+        rec.result = out;
+        rec.timings_ms = timings;
+        auto stored = s.on_db([&s, &rec]() { return s.history->add_identification(rec); });
+        if (!stored) return fail_job(from_store(stored.error()));
+        out["id"] = *stored;
+        s.hub.broadcast("result", {{"job", job_id}, {"id", *stored}, {"kind", rec.kind}, {"result", out}}, msg_priority::must_deliver);
+        set_state("done", "", out, nullptr);
+        finish(json_reply(200, out));
+      } catch (const std::exception& e) {
+        fail_job({error_kind::internal, e.what(), ""});
+      }
+    };
+    boost::asio::post(s.workers, std::move(work));
+    if (async) reply(json_reply(202, {{"job", job_id}, {"state", "queued"}}));
+    return;
+  }
+  if (p.rfind("/jobs/", 0) == 0) {
+    if (m != "GET") return method_not_allowed("GET");
+    std::lock_guard lk(s.jobs_mu);
+    auto it = s.jobs.find(p.substr(6));
+    if (it == s.jobs.end()) return reply(error_reply({error_kind::not_found, "no such job (jobs are kept in memory, the last 1000)", p}));
+    const job& j = it->second;
+    return reply(json_reply(200, {{"job", j.id}, {"kind", j.kind}, {"state", j.state}, {"stage", j.stage},
+                                  {"result", j.result}, {"error", j.error}}));
+  }
+
+  // ---- history
+  if (p == "/identifications") {
+    if (m != "GET") return method_not_allowed("GET");
+    int limit = 50;
+    long long offset = 0;
+    try {
+      if (in.query.count("limit")) limit = std::stoi(in.query["limit"]);
+      if (in.query.count("offset")) offset = std::stoll(in.query["offset"]);
+    } catch (const std::exception&) {
+      return reply(error_reply({error_kind::invalid_argument, "limit and offset must be integers", p}));
+    }
+    return on_db([&s, limit, offset]() {
+      auto page = s.history->list_identifications(limit, offset);
+      if (!page) return error_reply(from_store(page.error()));
+      json items = json::array();
+      for (const auto& r : page->items)
+        items.push_back({{"id", r.id}, {"created_utc", r.created_utc}, {"kind", r.kind}, {"backend", r.backend},
+                         {"material", r.material}, {"category", r.category},
+                         {"confidence", r.confidence ? json(*r.confidence) : json(nullptr)}, {"input_hashes", r.input_hashes},
+                         {"timings_ms", r.timings_ms}});
+      return json_reply(200, {{"identifications", items}, {"total", page->total}, {"limit", limit}, {"offset", offset}});
+    });
+  }
+  if (auto id = id_from(p, "/identifications/")) {
+    if (m != "GET") return method_not_allowed("GET");
+    return on_db([&s, id = *id]() {
+      auto r = s.history->get_identification(id);
+      if (!r) return error_reply(from_store(r.error()));
+      return json_reply(200, {{"id", r->id}, {"created_utc", r->created_utc}, {"kind", r->kind}, {"backend", r->backend},
+                              {"material", r->material}, {"category", r->category},
+                              {"confidence", r->confidence ? json(*r->confidence) : json(nullptr)},
+                              {"input_hashes", r->input_hashes}, {"timings_ms", r->timings_ms}, {"result", r->result}});
+    });
+  }
+
+  // ---- knowledge base
+  if (p == "/kb/documents") {
+    if (m == "GET") {
+      return on_db([&s]() {
+        auto docs = s.kb->store.list_documents();
+        if (!docs) return error_reply(pipeline::from_rag(docs.error()));
+        json list = json::array();
+        for (const auto& d : *docs) list.push_back(document_json(d));
+        return json_reply(200, {{"documents", list}});
+      });
+    }
+    if (m != "POST") return method_not_allowed("GET, POST");
+    auto parts = parse_multipart(in.body, in.content_type);
+    if (!parts) return reply(error_reply({error_kind::invalid_argument, "send multipart/form-data with one or more 'file' fields: " + parts.error().message, ""}));
+    auto files = std::make_shared<std::vector<multipart_part>>();
+    for (auto& part : *parts) {
+      if (part.name != "file") return reply(error_reply({error_kind::invalid_argument, "unknown form field '" + part.name + "' (upload files as 'file')", ""}));
+      if (!part.filename || part.filename->empty()) return reply(error_reply({error_kind::invalid_argument, "each 'file' field needs a filename", ""}));
+      files->push_back(std::move(part));
+    }
+    if (files->empty()) return reply(error_reply({error_kind::invalid_argument, "no 'file' field in the upload", ""}));
+    // One transaction per document on the database thread; a bad file is reported and the others go on.
+    return on_db([&s, files]() {
+      json results = json::array();
+      bool any_ok = false;
+      std::optional<error> first_failure;
+      const int total = static_cast<int>(files->size());
+      int done = 0;
+      for (const auto& f : *files) {
+        const std::string name = fs::path(*f.filename).filename().string();
+        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "parsing"}, {"done", done}, {"total", total}}, msg_priority::normal);
+        auto r = pipeline::add_document(*s.kb, {reinterpret_cast<const std::byte*>(f.data.data()), f.data.size()}, name);
+        ++done;
+        if (!r) {
+          if (!first_failure) first_failure = r.error();
+          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "failed"}, {"done", done}, {"total", total},
+                                          {"error", error_json(r.error())}}, msg_priority::must_deliver);
+          results.push_back({{"name", name}, {"status", "failed"}, {"error", error_json(r.error())}});
+          continue;
+        }
+        any_ok = true;
+        json d = document_json(r->document);
+        d["result"] = r->result == rag::ingest_report::outcome::added ? "added" : r->result == rag::ingest_report::outcome::replaced ? "replaced" : "unchanged";
+        d["warnings"] = r->warnings;
+        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "indexed"}, {"done", done}, {"total", total}, {"id", r->document.id}},
+                        msg_priority::must_deliver);
+        results.push_back(std::move(d));
+      }
+      // All failed: the first failure's status and error; some failed: 201 with each file's outcome.
+      if (!any_ok) {
+        http_reply rep = error_reply(*first_failure);
+        json body = json::parse(rep.body);
+        body["documents"] = results;
+        rep.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+        return rep;
+      }
+      return json_reply(201, {{"documents", results}});
+    });
+  }
+  if (auto id = id_from(p, "/kb/documents/")) {
+    if (m == "GET") {
+      return on_db([&s, id = *id]() {
+        auto docs = s.kb->store.list_documents();
+        if (!docs) return error_reply(pipeline::from_rag(docs.error()));
+        for (const auto& d : *docs)
+          if (d.id == id) return json_reply(200, document_json(d));
+        return error_reply({error_kind::not_found, "no document " + std::to_string(id), "/kb/documents"});
+      });
+    }
+    if (m == "DELETE") {
+      return on_db([&s, id = *id]() {
+        auto docs = s.kb->store.list_documents();
+        if (!docs) return error_reply(pipeline::from_rag(docs.error()));
+        for (const auto& d : *docs)
+          if (d.id == id && d.builtin)
+            return error_reply({error_kind::mismatch, "document " + std::to_string(id) + " (" + d.name +
+                                                          ") is shipped with LLMaterial and is loaded again at every start; it cannot be removed",
+                                "/kb/documents"});
+        auto r = s.kb->store.remove_document(id);
+        if (!r) return error_reply(pipeline::from_rag(r.error()));
+        return json_reply(200, {{"deleted", id}});
+      });
+    }
+    return method_not_allowed("GET, DELETE");
+  }
+  if (p == "/kb/reindex") {
+    if (m != "POST") return method_not_allowed("POST");
+    return on_db([&s]() {
+      auto r = s.kb->store.reindex(*s.kb->embedder);
+      if (!r) return error_reply(pipeline::from_rag(r.error()));
+      return json_reply(200, {{"chunks", *r}});
+    });
+  }
+  if (p == "/kb/search") {
+    if (m != "GET") return method_not_allowed("GET");
+    const std::string q = in.query.count("q") ? in.query["q"] : "";
+    if (q.find_first_not_of(" \t\r\n") == std::string::npos)
+      return reply(error_reply({error_kind::invalid_argument, "q (the search text) is required", "/kb/search"}));
+    int k = 6;
+    std::optional<rag::reflection_target> target;
+    try {
+      if (in.query.count("k")) k = std::stoi(in.query["k"]);
+      if (in.query.count("fresnel")) {
+        const double g = std::stod(in.query["fresnel"]);
+        const double sigma = in.query.count("fresnel_sigma") ? std::stod(in.query["fresnel_sigma"]) : 0.03;
+        if (!(g >= 0 && g <= 1) || !(sigma > 0 && sigma <= 1)) throw std::invalid_argument("range");
+        target = rag::reflection_target{g, sigma, sigma};
+      }
+    } catch (const std::exception&) {
+      return reply(error_reply({error_kind::invalid_argument, "k must be an integer 1..50, fresnel a number in [0, 1], fresnel_sigma in (0, 1]", "/kb/search"}));
+    }
+    if (k < 1 || k > 50) return reply(error_reply({error_kind::invalid_argument, "k must be an integer 1..50", "/kb/search"}));
+    return on_db([&s, q, k, target]() {
+      rag::retrieval_options ro;
+      ro.k = k;
+      auto hits = rag::hybrid_search(s.kb->store, *s.kb->embedder, q, target, ro);
+      if (!hits) return error_reply(pipeline::from_rag(hits.error()));
+      json list = json::array();
+      for (const auto& h : *hits) {
+        auto opt = [](const std::optional<int>& v) { return v ? json(*v) : json(nullptr); };
+        list.push_back({{"document", h.chunk.document}, {"chunk_id", h.chunk.id}, {"page_start", h.chunk.page_start},
+                        {"page_end", h.chunk.page_end}, {"heading", h.chunk.heading_path}, {"snippet", pipeline::matching_passage(h.chunk.text, q)},
+                        {"text", h.chunk.text}, {"score", h.score}, {"bm25_rank", opt(h.bm25_rank)},
+                        {"vector_rank", opt(h.vector_rank)}, {"fact_rank", opt(h.fact_rank)},
+                        {"fact_material", h.fact_material.empty() ? json(nullptr) : json(h.fact_material)}});
+      }
+      return json_reply(200, {{"hits", list}, {"query", q}});
+    });
+  }
+
+  // ---- calibrations
+  if (p == "/calibrations") {
+    if (m == "GET") {
+      return on_db([&s]() {
+        auto list = s.history->list_calibrations();
+        if (!list) return error_reply(from_store(list.error()));
+        auto active = s.history->active_calibration();
+        if (!active) return error_reply(from_store(active.error()));
+        json items = json::array();
+        for (const auto& c : *list) items.push_back(calibration_summary(c, *active));
+        return json_reply(200, {{"calibrations", items}, {"active", *active ? json(**active) : json(nullptr)}});
+      });
+    }
+    if (m != "POST") return method_not_allowed("GET, POST");
+    auto parts = parse_multipart(in.body, in.content_type);
+    if (!parts) return reply(error_reply({error_kind::invalid_argument, "send multipart/form-data (capture, config, background, sphere_diameter_m, name, options): " + parts.error().message, ""}));
+    for (const auto& part : *parts) {
+      static const std::vector<std::string> known = {"capture", "config", "background", "sphere_diameter_m", "name", "options"};
+      if (std::find(known.begin(), known.end(), part.name) == known.end())
+        return reply(error_reply({error_kind::invalid_argument, "unknown form field '" + part.name + "' (capture, config, background, sphere_diameter_m, name, options)", ""}));
+    }
+    const auto* cap = find_part(*parts, "capture");
+    const auto* dia = find_part(*parts, "sphere_diameter_m");
+    if (!cap) return reply(error_reply({error_kind::invalid_argument, "the form field 'capture' (the sphere capture) is required", ""}));
+    if (cap->data.empty()) return reply(error_reply({error_kind::invalid_capture, "the sphere capture is empty (0 bytes)", "field 'capture'"}));
+    if (!dia) return reply(error_reply({error_kind::invalid_argument, "the form field 'sphere_diameter_m' is required (e.g. 0.063)", ""}));
+    const auto d = parse_number(dia->data);
+    if (!d || *d <= 0 || *d > 1)
+      return reply(error_reply({error_kind::invalid_argument, "must be a diameter in metres in (0, 1]", "field 'sphere_diameter_m'"}));
+    // The same options as /analyze for reading the capture (layout, iq, search window, doa).
+    pipeline::measure_options measure;
+    auto options = parse_json_field(find_part(*parts, "options"), "options");
+    if (!options) return reply(error_reply(options.error()));
+    if (!options->is_null()) {
+      if (!options->is_object()) return reply(error_reply({error_kind::invalid_argument, "must be a JSON object", "field 'options'"}));
+      for (const auto& [k, v] : options->items())
+        if (std::find(kMeasureOptions.begin(), kMeasureOptions.end(), k) == kMeasureOptions.end())
+          return reply(error_reply({error_kind::invalid_argument, "unknown option '" + k + "' for a calibration", "field 'options'"}));
+      if (auto r = apply_measure_options(*options, measure); !r) return reply(error_reply(r.error()));
+    }
+    auto capture = std::make_shared<pipeline::capture_data>(to_capture(*cap, "sphere.bin"));
+    std::shared_ptr<pipeline::capture_data> background;
+    if (const auto* b = find_part(*parts, "background")) {
+      if (b->data.empty()) return reply(error_reply({error_kind::invalid_capture, "the background capture is empty (0 bytes)", "field 'background'"}));
+      background = std::make_shared<pipeline::capture_data>(to_capture(*b, "background.bin"));
+    }
+    const auto* c = find_part(*parts, "config");
+    std::string cfg_text = c ? c->data : std::string(dsp::paper_radar_cfg_text());
+    std::string cfg_name = c ? (c->filename ? *c->filename : "config") : "iwr6843isk_paper.cfg (default)";
+    const auto* nm = find_part(*parts, "name");
+    std::string name = nm && !nm->data.empty() ? nm->data.substr(0, 200) : capture->name;
+    if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
+    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
+      s.jobs_in_flight.fetch_sub(1);
+      return reply(error_reply({error_kind::unavailable, "too many jobs in flight (max_jobs); retry shortly", ""}));
+    }
+    boost::asio::post(s.workers, [&s, capture, background, cfg_text, cfg_name, name, measure, d = *d, reply]() {
+      auto done = [&](http_reply r) {
+        s.jobs_in_flight.fetch_sub(1);
+        reply(std::move(r));
+      };
+      auto cfg = pipeline::parse_config(cfg_text, cfg_name);
+      if (!cfg) return done(error_reply(cfg.error()));
+      auto cal = pipeline::calibrate(*cfg, *capture, background.get(), measure, d);
+      if (!cal) return done(error_reply(cal.error()));
+      calibration_record rec;
+      rec.name = name;
+      rec.k_m2 = cal->k_m2;
+      rec.fingerprint = cal->fingerprint;
+      rec.calibration = pipeline::calibration_to_json(*cal);
+      auto stored = s.on_db([&s, &rec]() -> store_result<calibration_record> {
+        auto id = s.history->add_calibration(rec);
+        if (!id) return tl::unexpected(id.error());
+        return s.history->get_calibration(*id);
+      });
+      if (!stored) return done(error_reply(from_store(stored.error())));
+      done(json_reply(201, calibration_summary(*stored, std::nullopt)));
+    });
+    return;
+  }
+  if (p == "/calibrations/active") {
+    if (m != "PUT") return method_not_allowed("PUT");
+    const json j = json::parse(in.body, nullptr, false);
+    if (!j.is_object() || !j.contains("id") || !j["id"].is_number_integer())
+      return reply(error_reply({error_kind::invalid_argument, "send {\"id\": N} with a calibration id from GET /calibrations", p}));
+    return on_db([&s, id = j["id"].get<long long>()]() {
+      auto r = s.history->set_active_calibration(id);
+      if (!r) return error_reply(from_store(r.error()));
+      return json_reply(200, {{"active", id}});
+    });
+  }
+  if (auto id = id_from(p, "/calibrations/")) {
+    if (m == "DELETE") {
+      return on_db([&s, id = *id]() {
+        auto r = s.history->remove_calibration(id);
+        if (!r) return error_reply(from_store(r.error()));
+        return json_reply(200, {{"deleted", id}});
+      });
+    }
+    if (m != "GET") return method_not_allowed("GET, DELETE");
+    return on_db([&s, id = *id]() {
+      auto c = s.history->get_calibration(id);
+      if (!c) return error_reply(from_store(c.error()));
+      auto active = s.history->active_calibration();
+      return json_reply(200, calibration_summary(*c, active ? *active : std::nullopt));
+    });
+  }
+
+  // ---- login: the dashboard trades the token for a cookie (HttpOnly, SameSite=Strict)
+  if (p == "/login") {
+    if (m != "POST") return method_not_allowed("POST");
+    const json j = json::parse(in.body, nullptr, false);
+    const std::string token = j.is_object() && j.contains("token") && j["token"].is_string() ? j["token"].get<std::string>() : "";
+    if (!authorized("Bearer " + token, ""))
+      return reply(error_reply({error_kind::unauthorized, "wrong token", "/login"}));
+    http_reply r = json_reply(200, {{"status", "ok"}});
+    if (!s.settings.token.empty())
+      r.headers.emplace_back("Set-Cookie", "llmaterial_token=" + token + "; Path=/; HttpOnly; SameSite=Strict");
+    return reply(std::move(r));
+  }
+
+  // ---- static files (the dashboard), from one root, no traversal
+  if (m == "GET" || m == "HEAD") {
+    std::string rel = p == "/" ? "index.html" : p.substr(1);
+    const fs::path root = fs::weakly_canonical(s.web_dir);
+    std::error_code ec;
+    const fs::path file = fs::weakly_canonical(root / rel, ec);
+    const auto rs = root.string(), fsr = file.string();
+    if (ec || fsr.compare(0, rs.size(), rs) != 0 || (fsr.size() > rs.size() && fsr[rs.size()] != '/') || rel.find('\0') != std::string::npos)
+      return reply(error_reply({error_kind::not_found, "no such file", p}));
+    std::ifstream f(file, std::ios::binary);
+    if (!f || fs::is_directory(file, ec)) return reply(error_reply({error_kind::not_found, "no such route or file", p}));
+    std::ostringstream os;
+    os << f.rdbuf();
+    http_reply r;
+    r.content_type = content_type_of(file);
+    r.body = os.str();
+    r.headers.emplace_back("Cache-Control", "no-cache");
+    return reply(std::move(r));
+  }
+  reply(error_reply({error_kind::not_found, "no such route", m + " " + p}));
+}
+
+}  // namespace llmaterial::daemon::detail

@@ -1,0 +1,525 @@
+// The real daemon on 127.0.0.1:<ephemeral>, driven over real sockets: HTTP with llm::http_fetch
+// (a Beast client), raw TCP for malformed and slow clients, and a Beast WebSocket client.
+#include <gtest/gtest.h>
+
+#include <sys/socket.h>
+#include <sys/time.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/read.hpp>
+#include <boost/asio/write.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <nlohmann/json.hpp>
+
+#include "llmaterial/daemon/server.hpp"
+#include "llmaterial/llm/http_client.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/sim/demo_dataset.hpp"
+
+namespace fs = std::filesystem;
+namespace net = boost::asio;
+namespace beast = boost::beast;
+using nlohmann::json;
+using namespace llmaterial;
+
+namespace {
+
+struct temp_dir {
+  fs::path path;
+  temp_dir() {
+    char tmpl[] = "/tmp/llmaterial-daemon-test-XXXXXX";
+    path = mkdtemp(tmpl);
+  }
+  ~temp_dir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream os;
+  os << in.rdbuf();
+  return os.str();
+}
+
+/// multipart/form-data as a browser or curl sends it.
+struct form {
+  std::string boundary = "----llmaterialTestBoundary7MA4YWxkTrZu0gW";
+  std::string body;
+  form& file(const std::string& name, const std::string& filename, const std::string& data) {
+    body += "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name + "\"; filename=\"" + filename +
+            "\"\r\nContent-Type: application/octet-stream\r\n\r\n" + data + "\r\n";
+    return *this;
+  }
+  form& field(const std::string& name, const std::string& value) {
+    body += "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name + "\"\r\n\r\n" + value + "\r\n";
+    return *this;
+  }
+  std::string done() const { return body + "--" + boundary + "--\r\n"; }
+  std::string content_type() const { return "multipart/form-data; boundary=" + boundary; }
+};
+
+struct reply {
+  int status = 0;
+  json body;
+  std::string raw;
+  std::vector<std::pair<std::string, std::string>> headers;
+  std::string header(const std::string& name) const {
+    for (const auto& [k, v] : headers)
+      if (strcasecmp(k.c_str(), name.c_str()) == 0) return v;
+    return {};
+  }
+};
+
+/// The demo dataset, simulated once for the whole suite (the paper's seven objects).
+struct demo_fixture {
+  temp_dir dir;
+  sim::demo_dataset demo;
+  std::string background;
+  demo_fixture() {
+    auto d = sim::prepare_demo(dir.path, "paper");
+    if (!d) throw std::runtime_error(d.error().text());
+    demo = std::move(*d);
+    background = read_file(demo.background_path);
+  }
+  const sim::capture_entry& object(const std::string& name) const {
+    for (const auto& c : demo.summary.captures)
+      if (c.name == name) return c;
+    throw std::runtime_error("no object " + name);
+  }
+  std::string capture(const std::string& name) const { return read_file(dir.path / object(name).capture); }
+  std::string geometry(const std::string& name) const { return read_file(dir.path / object(name).geometry); }
+};
+
+demo_fixture& demo() {
+  static demo_fixture f;
+  return f;
+}
+
+class Daemon : public ::testing::Test {
+ protected:
+  void SetUp() override { start(); }
+  void TearDown() override {
+    if (srv) srv->stop();
+  }
+
+  void start(std::function<void(daemon::daemon_settings&)> tweak = {}) {
+    daemon::daemon_settings s;
+    s.host = "127.0.0.1";
+    s.port = 0;
+    s.data_dir = data.path;
+    s.kb = data.path / "kb.sqlite";
+    s.workers = 2;
+    s.shutdown_timeout_s = 5;
+    s.web_dir = fs::path(LLMATERIAL_SOURCE_DIR) / "web";
+    if (tweak) tweak(s);
+    auto fin = daemon::finalize(s);
+    ASSERT_TRUE(fin.empty()) << fin.front();
+    auto r = daemon::server::start(s);
+    ASSERT_TRUE(r) << r.error().text();
+    srv = std::move(*r);
+    base = "http://127.0.0.1:" + std::to_string(srv->port());
+  }
+
+  reply call(const std::string& method, const std::string& path, const std::string& body = {},
+             const std::string& content_type = "application/json",
+             std::vector<std::pair<std::string, std::string>> headers = {}) {
+    llm::http_request req;
+    req.method = method;
+    req.url = base + path;
+    req.body = body;
+    headers.emplace_back("Content-Type", content_type);
+    req.headers = headers;
+    req.timeouts.total_s = 120;
+    auto r = llm::http_fetch(req);
+    reply out;
+    if (!r) {
+      ADD_FAILURE() << method << " " << path << ": " << r.error().message;
+      return out;
+    }
+    out.status = r->status;
+    out.raw = r->body;
+    out.headers = r->headers;
+    out.body = json::parse(r->body, nullptr, false);
+    return out;
+  }
+
+  reply post_form(const std::string& path, const form& f, std::vector<std::pair<std::string, std::string>> headers = {}) {
+    return call("POST", path, f.done(), f.content_type(), std::move(headers));
+  }
+
+  form identify_form(const std::string& object, bool with_geometry = true) {
+    form f;
+    f.file("capture", object + ".bin", demo().capture(object)).file("background", "background.bin", demo().background);
+    if (with_geometry) f.field("geometry", demo().geometry(object));
+    return f;
+  }
+
+  /// Sends raw bytes on a fresh connection and returns what came back before the server closed
+  /// (or `wait` passed).
+  std::string raw_exchange(const std::string& bytes, std::chrono::milliseconds wait = std::chrono::milliseconds(3000)) {
+    net::io_context io;
+    net::ip::tcp::socket sock(io);
+    sock.connect({net::ip::make_address("127.0.0.1"), srv->port()});
+    net::write(sock, net::buffer(bytes));
+    std::string got;
+    const auto deadline = std::chrono::steady_clock::now() + wait;
+    sock.non_blocking(true);
+    while (std::chrono::steady_clock::now() < deadline) {
+      char buf[4096];
+      boost::system::error_code ec;
+      const std::size_t n = sock.read_some(net::buffer(buf), ec);
+      if (n) got.append(buf, n);
+      if (ec == net::error::would_block) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        continue;
+      }
+      if (ec) break;
+    }
+    return got;
+  }
+
+  temp_dir data;
+  std::unique_ptr<daemon::server> srv;
+  std::string base;
+};
+
+TEST_F(Daemon, HealthzReportsTheShippedKnowledgeBase) {
+  auto r = call("GET", "/healthz");
+  ASSERT_EQ(r.status, 200) << r.raw;
+  EXPECT_EQ(r.body["status"], "ok");
+  EXPECT_EQ(r.body["version"], LLMATERIAL_VERSION);
+  EXPECT_GE(r.body["documents"].get<int>(), 10);
+  EXPECT_GT(r.body["chunks"].get<int>(), 50);
+  EXPECT_TRUE(r.body["active_calibration"].is_null());
+  EXPECT_EQ(r.body["llm"]["backend"], "builtin");
+}
+
+TEST_F(Daemon, IdentifyMatchesTheCliForTheSameInputs) {
+  // Calibrate over HTTP with the dataset's sphere, make it active, identify the glass bottle.
+  form cal;
+  cal.file("capture", "sphere.bin", read_file(demo().dir.path / "calibration" / "sphere.bin"))
+      .file("background", "background.bin", demo().background)
+      .field("sphere_diameter_m", "0.063");
+  auto c = post_form("/calibrations", cal);
+  ASSERT_EQ(c.status, 201) << c.raw;
+  EXPECT_NEAR(c.body["k_m2"].get<double>(), demo().demo.calibration.k_m2, 1e-9 * demo().demo.calibration.k_m2);
+  auto act = call("PUT", "/calibrations/active", json{{"id", c.body["id"]}}.dump());
+  ASSERT_EQ(act.status, 200) << act.raw;
+
+  auto r = post_form("/identify", identify_form("glass_bottle"));
+  ASSERT_EQ(r.status, 200) << r.raw;
+
+  // The same with the CLI.
+  const auto& o = demo().object("glass_bottle");
+  const fs::path out = data.path / "cli.json";
+  const std::string cmd = std::string(LLMATERIAL_CLI) + " identify " + (demo().dir.path / o.capture).string() + " --cfg " +
+                          demo().demo.cfg_path.string() + " --calibration " + demo().demo.calibration_path.string() +
+                          " --background " + demo().demo.background_path.string() + " --geometry " +
+                          (demo().dir.path / o.geometry).string() + " --kb " + (data.path / "cli-kb.sqlite").string() +
+                          " --json > " + out.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const json cli = json::parse(read_file(out));
+  for (const char* key : {"range_m", "angle_deg", "snr_db", "rcs_m2", "fresnel_coefficient", "relative_permittivity"}) {
+    ASSERT_TRUE(r.body["parameters"][key].is_number()) << key;
+    EXPECT_DOUBLE_EQ(r.body["parameters"][key].get<double>(), cli["parameters"][key].get<double>()) << key;
+  }
+  EXPECT_EQ(r.body["identification"]["material"], cli["identification"]["material"]);
+  EXPECT_EQ(r.body["identification"]["category"], cli["identification"]["category"]);
+  EXPECT_EQ(r.body["identification"]["confidence"], cli["identification"]["confidence"]);
+  EXPECT_EQ(r.body["flags"]["calibrated"], true);
+  // The extras of the API: id, timings per stage, input hashes; the history keeps it.
+  ASSERT_TRUE(r.body["id"].is_number_integer());
+  for (const char* stage : {"decode", "dsp", "em", "retrieval", "reasoning", "total"}) EXPECT_TRUE(r.body["timings_ms"][stage].is_number()) << stage;
+  EXPECT_EQ(r.body["input_hashes"]["capture"].get<std::string>().size(), 64u);
+  auto h = call("GET", "/identifications/" + std::to_string(r.body["id"].get<long long>()));
+  ASSERT_EQ(h.status, 200) << h.raw;
+  EXPECT_EQ(h.body["material"], r.body["identification"]["material"]);
+  EXPECT_EQ(h.body["result"]["parameters"], r.body["parameters"]);
+}
+
+TEST_F(Daemon, HistoryAndActiveCalibrationSurviveARestart) {
+  auto imported = srv->import_calibration(demo().demo.calibration, "demo sphere", true);
+  ASSERT_TRUE(imported) << imported.error().text();
+  auto r = post_form("/analyze", identify_form("metal_bottle"));
+  ASSERT_EQ(r.status, 200) << r.raw;
+  EXPECT_TRUE(r.body["flags"]["conductor_like"].get<bool>());
+  srv->stop();
+  srv.reset();
+  start();
+  auto list = call("GET", "/identifications?limit=10");
+  ASSERT_EQ(list.status, 200) << list.raw;
+  EXPECT_EQ(list.body["total"], 1);
+  ASSERT_EQ(list.body["identifications"].size(), 1u);
+  EXPECT_EQ(list.body["identifications"][0]["kind"], "analyze");
+  auto cals = call("GET", "/calibrations");
+  EXPECT_EQ(cals.body["active"], *imported);
+}
+
+TEST_F(Daemon, CalibrationOfAnotherRadarConfigIsAConflict) {
+  dsp::calibration other = demo().demo.calibration;
+  other.fingerprint = "0000000000000000";
+  auto id = srv->import_calibration(other, "another radar", false);
+  ASSERT_TRUE(id);
+  form f = identify_form("glass_cup");
+  f.field("calibration", std::to_string(*id));
+  auto r = post_form("/identify", f);
+  EXPECT_EQ(r.status, 409) << r.raw;
+  EXPECT_EQ(r.body["error"]["type"], "mismatch");
+  form g = identify_form("glass_cup");
+  g.field("calibration", "999");
+  auto missing = post_form("/identify", g);
+  EXPECT_EQ(missing.status, 404) << missing.raw;
+}
+
+TEST_F(Daemon, BadRequestsGetClearErrorsAndTheDaemonKeepsServing) {
+  form no_capture;
+  no_capture.field("geometry", "{}");
+  auto a = post_form("/identify", no_capture);
+  EXPECT_EQ(a.status, 400);
+  EXPECT_EQ(a.body["error"]["type"], "invalid_argument");
+  EXPECT_NE(a.body["error"]["message"].get<std::string>().find("capture"), std::string::npos) << a.raw;
+
+  form bad_options = identify_form("glass_cup");
+  bad_options.field("options", "{not json");
+  auto b = post_form("/identify", bad_options);
+  EXPECT_EQ(b.status, 400);
+  EXPECT_NE(b.body["error"]["message"].get<std::string>().find("options"), std::string::npos) << b.raw;
+
+  form unknown_option = identify_form("glass_cup");
+  unknown_option.field("options", R"({"frobnicate": 1})");
+  EXPECT_EQ(post_form("/identify", unknown_option).status, 400);
+
+  form bad_geometry = identify_form("glass_cup", false);
+  bad_geometry.field("geometry", R"({"shape": "cylinder", "radius_m": -1, "height_m": 0.1})");
+  auto bg = post_form("/identify", bad_geometry);
+  EXPECT_EQ(bg.status, 400) << bg.raw;
+  EXPECT_NE(bg.raw.find("geometry"), std::string::npos) << bg.raw;
+
+  form twice = identify_form("glass_cup");
+  twice.field("geometry", demo().geometry("glass_cup"));
+  auto tw = post_form("/identify", twice);
+  EXPECT_EQ(tw.status, 400) << tw.raw;
+  EXPECT_NE(tw.raw.find("more than once"), std::string::npos) << tw.raw;
+
+  form garbage;
+  garbage.file("capture", "x.bin", std::string(1000, 'x'));
+  auto g = post_form("/analyze", garbage);
+  EXPECT_EQ(g.status, 422) << g.raw;
+  EXPECT_EQ(g.body["error"]["type"], "invalid_capture");
+
+  const std::string truncated = identify_form("glass_cup").body.substr(0, 5000);
+  auto t = call("POST", "/identify", truncated, identify_form("glass_cup").content_type());
+  EXPECT_EQ(t.status, 400) << t.raw;
+
+  EXPECT_EQ(call("POST", "/identify", "{}", "application/json").status, 400);
+  EXPECT_EQ(call("GET", "/nope").status, 404);
+  auto m = call("DELETE", "/identify");
+  EXPECT_EQ(m.status, 405);
+  EXPECT_EQ(m.header("Allow"), "POST");
+  EXPECT_EQ(call("GET", "/jobs/nope").status, 404);
+  EXPECT_EQ(call("GET", "/identifications?limit=abc").status, 400);
+
+  // Malformed HTTP on a raw socket: a 400 in words, and the next client is served.
+  const std::string junk = raw_exchange("THIS IS NOT HTTP\r\n\r\n");
+  EXPECT_NE(junk.find("400"), std::string::npos) << junk;
+  const std::string traversal = raw_exchange("GET /../../../etc/passwd HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_NE(traversal.find("404"), std::string::npos) << traversal;
+  EXPECT_EQ(traversal.find("root:"), std::string::npos);
+  EXPECT_EQ(call("GET", "/healthz").status, 200);
+}
+
+TEST_F(Daemon, BodyOverTheLimitIs413) {
+  srv->stop();
+  srv.reset();
+  start([](daemon::daemon_settings& s) { s.body_limit_bytes = 64 * 1024; });
+  // Content-Length over the limit: refused before the body is read, and the client (still
+  // sending) gets the answer rather than a reset.
+  auto r = post_form("/analyze", identify_form("glass_cup"));
+  EXPECT_EQ(r.status, 413) << r.raw;
+  EXPECT_EQ(r.body["error"]["type"], "too_large");
+  EXPECT_NE(r.raw.find("body_limit_bytes"), std::string::npos);
+  // Expect: 100-continue over the limit: the 413 comes instead of the 100.
+  const std::string expect = raw_exchange("POST /analyze HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+                                          "Content-Length: 9999999\r\nExpect: 100-continue\r\n\r\n");
+  EXPECT_EQ(expect.rfind("HTTP/1.1 413", 0), 0u) << expect;
+  // Chunked, no length given: cut off when the body passes the limit.
+  const std::string chunk(70 * 1024, 'x');
+  std::ostringstream chunked;
+  chunked << "POST /analyze HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\nContent-Type: multipart/form-data; boundary=b\r\n\r\n"
+          << std::hex << chunk.size() << "\r\n" << chunk << "\r\n0\r\n\r\n";
+  const std::string ch = raw_exchange(chunked.str());
+  EXPECT_EQ(ch.rfind("HTTP/1.1 413", 0), 0u) << ch.substr(0, 200);
+  EXPECT_EQ(call("GET", "/healthz").status, 200);
+}
+
+TEST_F(Daemon, SlowClientDoesNotStarveOthers) {
+  srv->stop();
+  srv.reset();
+  start([](daemon::daemon_settings& s) { s.request_timeout_s = 1.5; });
+  // A slowloris connection: half a request line, then nothing.
+  net::io_context io;
+  net::ip::tcp::socket slow(io);
+  slow.connect({net::ip::make_address("127.0.0.1"), srv->port()});
+  net::write(slow, net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\nX-Slow: ")));
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(call("GET", "/healthz").status, 200);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(1));
+  // The slow one is cut off after request_timeout_s.
+  char buf[256];
+  boost::system::error_code ec;
+  slow.read_some(net::buffer(buf), ec);
+  EXPECT_TRUE(ec) << "the slow connection should be closed";
+}
+
+TEST_F(Daemon, KnowledgeDocumentsUploadListSearchDelete) {
+  form up;
+  up.file("file", "zirconia.md",
+          "# Yttria-stabilised zirconia\n\nYttria-stabilised zirconia (YSZ) is a ceramic used for dental crowns. Its relative "
+          "permittivity at 60 GHz is about 25 (range 23 to 28), loss tangent 0.001.\n")
+      .file("file", "scan.pdf", std::string("%PDF-1.4\n") + std::string(200, '\x01'));
+  auto r = post_form("/kb/documents", up);
+  ASSERT_EQ(r.status, 201) << r.raw;
+  ASSERT_EQ(r.body["documents"].size(), 2u);
+  EXPECT_EQ(r.body["documents"][0]["status"], "indexed");
+  EXPECT_EQ(r.body["documents"][1]["status"], "failed");  // a broken PDF loses nothing else
+  const long long id = r.body["documents"][0]["id"];
+
+  auto list = call("GET", "/kb/documents");
+  ASSERT_EQ(list.status, 200);
+  bool found = false;
+  for (const auto& d : list.body["documents"]) found = found || d["name"] == "zirconia.md";
+  EXPECT_TRUE(found);
+
+  auto s = call("GET", "/kb/search?q=zirconia+dental+crowns&k=3");
+  ASSERT_EQ(s.status, 200) << s.raw;
+  ASSERT_FALSE(s.body["hits"].empty());
+  EXPECT_EQ(s.body["hits"][0]["document"], "zirconia.md");
+  EXPECT_NE(s.body["hits"][0]["snippet"].get<std::string>().find("**zirconia**"), std::string::npos) << s.body["hits"][0]["snippet"];
+  EXPECT_EQ(s.body["hits"][0]["bm25_rank"], 1);
+
+  auto garbage = post_form("/kb/documents", form().file("file", "noise.bin", std::string("\x00\xff\xfe\x01", 4) + std::string(100, '\0')));
+  EXPECT_EQ(garbage.status, 415) << garbage.raw;
+
+  EXPECT_EQ(call("DELETE", "/kb/documents/" + std::to_string(id)).status, 200);
+  EXPECT_EQ(call("GET", "/kb/documents/" + std::to_string(id)).status, 404);
+  EXPECT_EQ(call("DELETE", "/kb/documents/" + std::to_string(id)).status, 404);
+}
+
+TEST_F(Daemon, AsyncIdentifyStreamsJobAndResultOverWebSocket) {
+  net::io_context io;
+  beast::websocket::stream<net::ip::tcp::socket> ws(io);
+  ws.next_layer().connect({net::ip::make_address("127.0.0.1"), srv->port()});
+  timeval tv{10, 0};  // a read that waits longer fails the test instead of hanging it
+  setsockopt(ws.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  ws.handshake("127.0.0.1", "/ws");
+  ws.write(net::buffer(std::string(R"({"type": "subscribe", "topics": ["job", "result", "parameters"]})")));
+
+  auto r = post_form("/identify?async=true", identify_form("plastic_bottle"));
+  ASSERT_EQ(r.status, 202) << r.raw;
+  const std::string job = r.body["job"];
+
+  std::vector<json> got;
+  std::uint64_t last_seq = 0;
+  bool have_result = false;
+  while (!have_result && got.size() < 100) {
+    beast::flat_buffer buf;
+    ws.read(buf);
+    json m = json::parse(beast::buffers_to_string(buf.data()));
+    ASSERT_TRUE(m.contains("seq"));
+    EXPECT_GT(m["seq"].get<std::uint64_t>(), last_seq);
+    last_seq = m["seq"];
+    EXPECT_NE(m["type"], "maps");  // not subscribed
+    if (m["type"] == "result") have_result = true;
+    got.push_back(std::move(m));
+  }
+  ASSERT_TRUE(have_result);
+  bool saw_running = false, saw_parameters = false;
+  for (const auto& m : got) {
+    if (m["type"] == "job" && m["job"] == job && m["state"] == "running") saw_running = true;
+    if (m["type"] == "parameters" && m["job"] == job) saw_parameters = true;
+  }
+  EXPECT_TRUE(saw_running);
+  EXPECT_TRUE(saw_parameters);
+  EXPECT_EQ(got.back()["result"]["identification"]["category"].is_string(), true);
+
+  json status;
+  for (int i = 0; i < 100; ++i) {
+    status = call("GET", "/jobs/" + job).body;
+    if (status["state"] == "done") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(status["state"], "done");
+  EXPECT_TRUE(status["result"]["identification"].is_object());
+
+  // Garbage on the socket: an error message (after any job messages still on their way), the
+  // connection stays.
+  ws.write(net::buffer(std::string("not json")));
+  std::string type;
+  for (int i = 0; i < 20 && type != "error"; ++i) {
+    beast::flat_buffer buf;
+    ws.read(buf);
+    type = json::parse(beast::buffers_to_string(buf.data()))["type"];
+  }
+  EXPECT_EQ(type, "error");
+  // Stopping the daemon closes the socket with a close frame (the client keeps reading meanwhile,
+  // as a real one would, and answers it).
+  std::thread stopper([this] { srv->stop(); });
+  boost::system::error_code ec;
+  for (int i = 0; i < 20 && !ec; ++i) {
+    beast::flat_buffer rest;
+    ws.read(rest, ec);
+  }
+  stopper.join();
+  EXPECT_EQ(ec, beast::websocket::error::closed) << ec.message();
+}
+
+TEST_F(Daemon, TokenIsRequiredWhenConfigured) {
+  srv->stop();
+  srv.reset();
+  const fs::path token_file = data.path / "token";
+  std::ofstream(token_file) << "s3cret-token-0123456789\n";
+  start([&](daemon::daemon_settings& s) { s.token_file = token_file; });
+  auto open = call("GET", "/healthz");
+  ASSERT_EQ(open.status, 200);
+  EXPECT_EQ(open.body.size(), 2u) << open.raw;  // status and version only
+  EXPECT_EQ(call("GET", "/kb/documents").status, 401);
+  EXPECT_EQ(call("GET", "/kb/documents", "", "application/json", {{"Authorization", "Bearer wrong-token-0123456789"}}).status, 401);
+  EXPECT_EQ(call("GET", "/kb/documents", "", "application/json", {{"Authorization", "Bearer s3cret-token-0123456789"}}).status, 200);
+  EXPECT_EQ(call("GET", "/kb/documents", "", "application/json", {{"Cookie", "a=b; llmaterial_token=s3cret-token-0123456789"}}).status, 200);
+  const std::string ws_refused = raw_exchange(
+      "GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+      "Sec-WebSocket-Version: 13\r\n\r\n");
+  EXPECT_NE(ws_refused.find("401"), std::string::npos) << ws_refused;
+}
+
+TEST(DaemonSettings, RefusesAPublicAddressWithoutAToken) {
+  daemon::daemon_settings s;
+  s.host = "0.0.0.0";
+  s.data_dir = "/tmp";
+  auto problems = daemon::finalize(s);
+  ASSERT_EQ(problems.size(), 1u);
+  EXPECT_NE(problems[0].find("token"), std::string::npos) << problems[0];
+}
+
+TEST(DaemonSettings, ConfigProblemsAreOneLineEach) {
+  daemon::daemon_settings s;
+  auto problems = daemon::apply_config(json::parse(R"({"port": "eighty", "workers": -3, "colour": "blue", "llm": {"backend": "gpt"}})"), s,
+                                       "llmaterial.json");
+  ASSERT_EQ(problems.size(), 4u);
+  int port = 0;
+  for (const auto& p : problems) port += p.find("llmaterial.json: port must be an integer") != std::string::npos;
+  EXPECT_EQ(port, 1);
+}
+
+}  // namespace
