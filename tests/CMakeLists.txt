@@ -42,8 +42,10 @@ if(INTEGRATION_SOURCES)
   gtest_discover_tests(integration_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 endif()
 
-# Daemon pieces that need no socket (multipart, history store, metrics, outbound queue).
-file(GLOB DAEMON_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/daemon/*.cpp)
+# Server pieces that need no socket (multipart, history store, metrics, outbound queue, the LLM
+# stream splitter).
+file(GLOB DAEMON_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/daemon/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/unit/llm/*.cpp)
 if(DAEMON_UNIT_SOURCES)
   add_executable(daemon_unit_tests ${DAEMON_UNIT_SOURCES})
   target_link_libraries(daemon_unit_tests PRIVATE llmaterial_daemon GTest::gtest GTest::gtest_main)

@@ -2,7 +2,8 @@
 //   1. the in-process time of analyze + identify (built-in reasoner, RAG) on a demo capture,
 //   2. the same request as POST /identify to the real daemon (a child process), one client,
 //   3. 16 concurrent clients: throughput against one client's, p50/p99,
-//   4. the daemon's resident memory before and after 1000 idle WebSocket clients.
+//   4. the daemon's resident memory before and after 1000 idle WebSocket clients (measured first, on
+//      the fresh daemon, so that the heap the load phases leave behind does not hide their cost).
 // Usage: daemon_load --cli build/server/cli/llmaterial [--requests N] [--clients C] [--ws W]
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -201,6 +202,34 @@ int main(int argc, char** argv) {
     put.body = json{{"id", cal_id}}.dump();
     (void)llm::http_fetch(put);
 
+    // 2a. Idle WebSocket clients, on the fresh daemon (before the load phases fill its heap).
+    const long rss_before = rss_kib(pid);
+    net::io_context io;
+    std::vector<std::unique_ptr<beast::websocket::stream<net::ip::tcp::socket>>> sockets;
+    const auto colon = url.rfind(':');
+    const unsigned short port = static_cast<unsigned short>(std::stoi(url.substr(colon + 1)));
+    int ws_failed = 0;
+    for (int i = 0; i < ws_clients; ++i) {
+      auto ws = std::make_unique<beast::websocket::stream<net::ip::tcp::socket>>(io);
+      boost::system::error_code ec;
+      ws->next_layer().connect({net::ip::make_address("127.0.0.1"), port}, ec);
+      if (!ec) ws->handshake("127.0.0.1", "/ws", ec);
+      if (ec) {
+        ++ws_failed;
+        continue;
+      }
+      sockets.push_back(std::move(ws));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    const long rss_after = rss_kib(pid);
+
+    for (auto& w : sockets) {
+      boost::system::error_code ec;
+      w->next_layer().close(ec);
+    }
+    const int ws_open = static_cast<int>(sockets.size());
+    sockets.clear();
+
     form f;
     f.file("capture", "capture.bin", capture);
     f.file("background", "background.bin", background);
@@ -248,27 +277,6 @@ int main(int argc, char** argv) {
     const double conc_rps = all.size() / conc_s;
     (void)s0;
 
-    // 4. Idle WebSocket clients.
-    const long rss_before = rss_kib(pid);
-    net::io_context io;
-    std::vector<std::unique_ptr<beast::websocket::stream<net::ip::tcp::socket>>> sockets;
-    const auto colon = url.rfind(':');
-    const unsigned short port = static_cast<unsigned short>(std::stoi(url.substr(colon + 1)));
-    int ws_failed = 0;
-    for (int i = 0; i < ws_clients; ++i) {
-      auto ws = std::make_unique<beast::websocket::stream<net::ip::tcp::socket>>(io);
-      boost::system::error_code ec;
-      ws->next_layer().connect({net::ip::make_address("127.0.0.1"), port}, ec);
-      if (!ec) ws->handshake("127.0.0.1", "/ws", ec);
-      if (ec) {
-        ++ws_failed;
-        continue;
-      }
-      sockets.push_back(std::move(ws));
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    const long rss_after = rss_kib(pid);
-
     const double in_p50 = percentile(inproc, 0.5), http_p50 = percentile(single, 0.5);
     json report{{"object", obj.name},
                 {"material", material},
@@ -279,14 +287,10 @@ int main(int argc, char** argv) {
                 {"concurrent", {{"clients", clients}, {"rps", conc_rps}, {"p50_ms", percentile(all, 0.5)},
                                 {"p99_ms", percentile(all, 0.99)}, {"failures", failures.load()},
                                 {"speedup_vs_one_client", conc_rps / single_rps}}},
-                {"websocket", {{"clients", static_cast<int>(sockets.size())}, {"failed", ws_failed},
+                {"websocket", {{"clients", ws_open}, {"failed", ws_failed},
                                {"rss_before_mib", rss_before / 1024.0}, {"rss_after_mib", rss_after / 1024.0},
                                {"cost_mib", (rss_after - rss_before) / 1024.0}}}};
     std::cout << report.dump(2) << "\n";
-    for (auto& ws : sockets) {
-      boost::system::error_code ec;
-      ws->next_layer().close(ec);
-    }
   } catch (const std::exception& e) {
     std::cerr << "load: " << e.what() << "\n";
     status_code = 1;

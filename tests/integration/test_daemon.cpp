@@ -2,7 +2,10 @@
 // (a Beast client), raw TCP for malformed and slow clients, and a Beast WebSocket client.
 #include <gtest/gtest.h>
 
+#include <signal.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <sys/time.h>
 
 #include <chrono>
@@ -20,6 +23,8 @@
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
+#include "fake_ollama.hpp"
+#include "llm_fixtures.hpp"
 #include "llmaterial/daemon/server.hpp"
 #include "llmaterial/llm/http_client.hpp"
 #include "llmaterial/pipeline/files.hpp"
@@ -501,6 +506,242 @@ TEST_F(Daemon, TokenIsRequiredWhenConfigured) {
       "GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
       "Sec-WebSocket-Version: 13\r\n\r\n");
   EXPECT_NE(ws_refused.find("401"), std::string::npos) << ws_refused;
+}
+
+// ---- the daemon with an LLM backend (the fake Ollama of tests/doubles, real sockets)
+
+struct ws_reader {
+  net::io_context io;
+  beast::websocket::stream<net::ip::tcp::socket> ws{io};
+  explicit ws_reader(unsigned short port, const std::string& subscribe) {
+    ws.next_layer().connect({net::ip::make_address("127.0.0.1"), port});
+    timeval tv{15, 0};
+    setsockopt(ws.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    ws.handshake("127.0.0.1", "/ws");
+    ws.write(net::buffer(subscribe));
+  }
+  /// Messages until one of `type` arrives (that one included), at most 2000.
+  std::vector<json> until(const std::string& type) {
+    std::vector<json> got;
+    for (int i = 0; i < 2000; ++i) {
+      beast::flat_buffer buf;
+      boost::system::error_code ec;
+      ws.read(buf, ec);
+      if (ec) break;
+      got.push_back(json::parse(beast::buffers_to_string(buf.data())));
+      if (got.back()["type"] == type) break;
+    }
+    return got;
+  }
+};
+
+class DaemonLlm : public Daemon {
+ protected:
+  void SetUp() override {}  // started by each test with its endpoint
+  void start_with(const std::string& base_url) {
+    start([&](daemon::daemon_settings& s) {
+      s.llm_backend = "ollama";
+      s.llm.endpoints = {test::endpoint("ollama", base_url, "qwen3:8b")};
+    });
+  }
+  test::fake_ollama ollama;
+};
+
+TEST_F(DaemonLlm, TokensStreamToTheWebSocketWithThinkingApartFromTheAnswer) {
+  // deepseek-r1 style: the reasoning inline in <think> tags, split across pieces.
+  test::ollama_chat_script reasoning;
+  reasoning.content = {"<thi", "nk>Γ_f 0.65 fits glass", " or porcelain…</th", "ink>The cup is most likely glass."};
+  ollama.push_chat(reasoning);
+  ollama.push_chat(test::fake_ollama::answer(test::glass_answer().dump()));
+  start_with(ollama.base_url());
+  ws_reader reader(srv->port(), R"({"type": "subscribe", "topics": ["llm_token", "result"]})");
+  auto r = post_form("/identify?async=true", identify_form("glass_cup"));
+  ASSERT_EQ(r.status, 202) << r.raw;
+  const auto got = reader.until("result");
+  ASSERT_FALSE(got.empty());
+  ASSERT_EQ(got.back()["type"], "result");
+  std::string thinking, answer;
+  for (const auto& m : got) {
+    if (m["type"] != "llm_token") continue;
+    EXPECT_EQ(m["job"], r.body["job"]);
+    (m["channel"] == "thinking" ? thinking : answer) += m["text"].get<std::string>();
+  }
+  EXPECT_EQ(thinking, "Γ_f 0.65 fits glass or porcelain…");
+  EXPECT_EQ(answer.rfind("The cup is most likely glass.", 0), 0u) << answer;
+  EXPECT_NE(answer.find("soda-lime glass"), std::string::npos);  // the answer pass streams too
+  EXPECT_EQ(answer.find("<think>"), std::string::npos);
+  const json& id = got.back()["result"]["identification"];
+  EXPECT_EQ(id["backend"], "ollama");
+  EXPECT_EQ(id["material"], "soda-lime glass");
+}
+
+TEST_F(DaemonLlm, UnreachableLlmFallsBackToTheBuiltinReasoner) {
+  const std::string dead = ollama.base_url();
+  ollama.stop();  // nothing listens there any more
+  start_with(dead);
+  auto r = post_form("/identify", identify_form("metal_bottle"));
+  ASSERT_EQ(r.status, 200) << r.raw;
+  EXPECT_EQ(r.body["identification"]["backend"], "builtin");
+  EXPECT_NE(r.body["identification"]["warnings"].dump().find("fell back"), std::string::npos) << r.body["identification"]["warnings"];
+  auto h = call("GET", "/healthz");
+  EXPECT_EQ(h.body["llm"]["reachable"], false);
+}
+
+TEST_F(DaemonLlm, LlmFailingMidStreamFallsBackAndTheDaemonStaysUp) {
+  test::ollama_chat_script broken;
+  broken.thinking = {"weighing"};
+  broken.error_mid_stream = "model runner crashed";
+  ollama.set_default_chat(broken);
+  start_with(ollama.base_url());
+  auto r = post_form("/identify", identify_form("glass_cup"));
+  ASSERT_EQ(r.status, 200) << r.raw;
+  EXPECT_EQ(r.body["identification"]["backend"], "builtin");
+  EXPECT_NE(r.body["identification"]["warnings"].dump().find("model runner crashed"), std::string::npos);
+  EXPECT_EQ(call("GET", "/healthz").status, 200);
+}
+
+TEST_F(DaemonLlm, ModelOptionIsSentToTheServer) {
+  ollama.set_models({"qwen3:8b", "llama3.2:3b"});
+  ollama.push_chat(test::fake_ollama::reasoning("thinking", "glass"));
+  ollama.push_chat(test::fake_ollama::answer(test::glass_answer().dump()));
+  start_with(ollama.base_url());
+  form f = identify_form("glass_cup");
+  f.field("options", R"({"model": "llama3.2:3b"})");
+  auto r = post_form("/identify", f);
+  ASSERT_EQ(r.status, 200) << r.raw;
+  const auto chats = ollama.requests_to("/api/chat");
+  ASSERT_FALSE(chats.empty());
+  EXPECT_EQ(chats.front().json["model"], "llama3.2:3b");
+  EXPECT_EQ(r.body["identification"]["model"], "llama3.2:3b");
+}
+
+// ---- the real binary: signals and kill -9
+
+/// `llmaterial serve` as a child process; its stdout read until "listening on".
+struct daemon_process {
+  pid_t pid = -1;
+  std::string url;
+  unsigned short port = 0;
+  int out_fd = -1;
+  daemon_process(const fs::path& data_dir) {
+    int fds[2];
+    if (pipe(fds) != 0) throw std::runtime_error("pipe");
+    pid = fork();
+    if (pid == 0) {
+      dup2(fds[1], STDOUT_FILENO);
+      dup2(fds[1], STDERR_FILENO);
+      close(fds[0]);
+      const std::string d = data_dir.string();
+      execl(LLMATERIAL_CLI, LLMATERIAL_CLI, "serve", "--port", "0", "--data-dir", d.c_str(), nullptr);
+      _exit(127);
+    }
+    close(fds[1]);
+    out_fd = fds[0];
+    std::string line;
+    char ch;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (std::chrono::steady_clock::now() < deadline && read(out_fd, &ch, 1) == 1) {
+      if (ch != '\n') {
+        line += ch;
+        continue;
+      }
+      if (line.rfind("listening on ", 0) == 0) {
+        url = line.substr(13);
+        port = static_cast<unsigned short>(std::stoi(url.substr(url.rfind(':') + 1)));
+        return;
+      }
+      line.clear();
+    }
+    throw std::runtime_error("the daemon did not say 'listening on'");
+  }
+  /// Sends `sig` and waits (at most 30 s); returns the wait status.
+  int signal_and_wait(int sig) {
+    kill(pid, sig);
+    int status = 0;
+    for (int i = 0; i < 3000; ++i) {
+      if (waitpid(pid, &status, WNOHANG) == pid) {
+        pid = -1;
+        return status;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+    pid = -1;
+    ADD_FAILURE() << "the daemon did not stop within 30 s of signal " << sig;
+    return status;
+  }
+  ~daemon_process() {
+    if (pid > 0) signal_and_wait(SIGKILL);
+    if (out_fd >= 0) close(out_fd);
+  }
+};
+
+reply fetch(const std::string& method, const std::string& url, const std::string& body = {}, const std::string& ct = "application/json") {
+  llm::http_request req;
+  req.method = method;
+  req.url = url;
+  req.body = body;
+  req.headers = {{"Content-Type", ct}};
+  req.timeouts.total_s = 60;
+  auto r = llm::http_fetch(req);
+  reply out;
+  if (!r) return out;
+  out.status = r->status;
+  out.raw = r->body;
+  out.body = json::parse(r->body, nullptr, false);
+  return out;
+}
+
+TEST(DaemonProcess, SigtermStopsCleanlyAndTheHistoryIsKept) {
+  temp_dir data;
+  {
+    daemon_process d(data.path);
+    form f;
+    f.file("file", "note.md", "# Note\n\nBorosilicate glass has a relative permittivity of about 4.6 at 60 GHz.\n");
+    ASSERT_EQ(fetch("POST", d.url + "/kb/documents", f.done(), f.content_type()).status, 201);
+    const int status = d.signal_and_wait(SIGTERM);
+    ASSERT_TRUE(WIFEXITED(status)) << status;
+    EXPECT_EQ(WEXITSTATUS(status), 0);
+  }
+  daemon_process again(data.path);
+  auto list = fetch("GET", again.url + "/kb/documents");
+  ASSERT_EQ(list.status, 200);
+  EXPECT_NE(list.raw.find("note.md"), std::string::npos);
+}
+
+TEST(DaemonProcess, KillDuringIngestLosesNothingAcknowledgedAndLeavesNoHalfDocument) {
+  temp_dir data;
+  // A large document (several thousand chunks) so that the kill lands inside its ingest.
+  std::string big = "# Big\n\n";
+  for (int i = 0; i < 20000; ++i)
+    big += "Paragraph " + std::to_string(i) + ": polyoxymethylene has a relative permittivity of 3.7 and loss tangent 0.005 at 60 GHz.\n\n";
+  {
+    daemon_process d(data.path);
+    form small;
+    small.file("file", "acknowledged.md", "# Acknowledged\n\nPTFE has a relative permittivity of 2.1 at 60 GHz.\n");
+    ASSERT_EQ(fetch("POST", d.url + "/kb/documents", small.done(), small.content_type()).status, 201);
+    form f;
+    f.file("file", "big.md", big);
+    std::thread upload([&] { fetch("POST", d.url + "/kb/documents", f.done(), f.content_type()); });
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    d.signal_and_wait(SIGKILL);
+    upload.join();
+  }
+  daemon_process again(data.path);
+  auto list = fetch("GET", again.url + "/kb/documents");
+  ASSERT_EQ(list.status, 200) << list.raw;
+  bool acknowledged = false;
+  for (const auto& doc : list.body["documents"]) {
+    if (doc["name"] == "acknowledged.md") acknowledged = true;
+    if (doc["name"] == "big.md") {
+      EXPECT_GT(doc["chunks"].get<int>(), 1000) << "a half document survived";
+    }
+  }
+  EXPECT_TRUE(acknowledged);
+  auto s = fetch("GET", again.url + "/kb/search?q=PTFE&k=3");
+  ASSERT_EQ(s.status, 200);
+  EXPECT_NE(s.raw.find("acknowledged.md"), std::string::npos);
 }
 
 TEST(DaemonSettings, RefusesAPublicAddressWithoutAToken) {

@@ -52,17 +52,16 @@ http_reply json_reply(unsigned status, const json& body) {
 }
 
 json error_json(const error& e) {
+  if (e.kind == error_kind::storage || e.kind == error_kind::internal || e.kind == error_kind::io) {
+    // The detail (file paths, SQLite's words) goes to the log, not to a client.
+    spdlog::error("{}: {}", pipeline::to_string(e.kind), e.text());
+    return {{"type", std::string(pipeline::to_string(e.kind))},
+            {"message", e.kind == error_kind::internal ? "internal error (see the daemon's log)" : "the daemon's storage failed (see its log)"}};
+  }
   return {{"type", std::string(pipeline::to_string(e.kind))}, {"message", e.text()}};
 }
 
 http_reply error_reply(const error& e) {
-  if (e.kind == error_kind::storage || e.kind == error_kind::internal) {
-    // The detail (file paths, SQLite's words) goes to the log, not to a client.
-    spdlog::error("{}: {}", pipeline::to_string(e.kind), e.text());
-    return json_reply(http_status(e.kind), {{"error", {{"type", std::string(pipeline::to_string(e.kind))},
-                                                       {"message", e.kind == error_kind::storage ? "the daemon's database failed (see its log)"
-                                                                                                 : "internal error (see the daemon's log)"}}}});
-  }
   http_reply r = json_reply(http_status(e.kind), {{"error", error_json(e)}});
   if (e.kind == error_kind::unavailable) r.headers.emplace_back("Retry-After", "5");
   return r;
@@ -132,6 +131,15 @@ const std::vector<std::string> kMeasureOptions = {"layout", "iq", "target_range_
 
 /// The options that say how to read a capture and where to look (shared by /analyze, /identify
 /// and /calibrations). Errors name the option.
+/// A form field given twice is ambiguous: refused, naming it.
+pipeline::result<void> reject_duplicates(const std::vector<multipart_part>& parts) {
+  for (std::size_t i = 0; i < parts.size(); ++i)
+    for (std::size_t k = i + 1; k < parts.size(); ++k)
+      if (parts[i].name == parts[k].name)
+        return pipeline::fail(error_kind::invalid_argument, "is given more than once", "field '" + parts[i].name + "'");
+  return {};
+}
+
 pipeline::result<void> apply_measure_options(const json& o, pipeline::measure_options& measure) {
   auto number = [&](const char* key, double& out) -> pipeline::result<bool> {
     if (!o.contains(key)) return false;
@@ -201,10 +209,7 @@ pipeline::result<measurement_request> parse_measurement(const http_in& in, bool 
       return pipeline::fail(error_kind::invalid_argument,
                             "unknown form field '" + p.name + "' (capture, config, background, reference, geometry, calibration, options)");
   }
-  for (std::size_t i = 0; i < parts->size(); ++i)
-    for (std::size_t k = i + 1; k < parts->size(); ++k)
-      if ((*parts)[i].name == (*parts)[k].name)
-        return pipeline::fail(error_kind::invalid_argument, "is given more than once", "field '" + (*parts)[i].name + "'");
+  if (auto d = reject_duplicates(*parts); !d) return tl::unexpected(d.error());
   measurement_request r;
   const auto* cap = find_part(*parts, "capture");
   if (!cap) return pipeline::fail(error_kind::invalid_argument, "the form field 'capture' (the DCA1000 capture file) is required");
@@ -259,7 +264,7 @@ pipeline::result<measurement_request> parse_measurement(const http_in& in, bool 
       r.rag = o["rag"].get<bool>();
     }
     if (o.contains("top_k")) {
-      if (!o["top_k"].is_number_integer() || o["top_k"].get<int>() < 1 || o["top_k"].get<int>() > 50)
+      if (!o["top_k"].is_number_integer() || o["top_k"].get<long long>() < 1 || o["top_k"].get<long long>() > 50)
         return pipeline::fail(error_kind::invalid_argument, "top_k must be an integer 1..50", "field 'options'");
       r.top_k = o["top_k"].get<int>();
     }
@@ -377,7 +382,7 @@ void api::handle(http_in in, reply_fn reply) {
     json j{{"status", s.stopping ? "stopping" : "ok"}, {"version", LLMATERIAL_VERSION}};
     if (pub) return reply(json_reply(200, j));  // without the token: only that much
     // Store figures on the database thread, the LLM probe on a worker (never on the SQLite thread).
-    boost::asio::post(s.workers, [&s, j, reply]() mutable {
+    boost::asio::post(s.probe_thread, [&s, j, reply]() mutable {  // not behind DSP jobs
       s.on_db([&s, &j] {
         auto docs = s.kb->store.list_documents();
         j["documents"] = docs ? json(docs->size()) : json(nullptr);
@@ -432,162 +437,177 @@ void api::handle(http_in in, reply_fn reply) {
         return reply(error_reply({error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", p}));
       async = a == "true" || a == "1";
     }
-    auto req = parse_measurement(in, identify, s.settings);
-    if (!req) return reply(error_reply(req.error()));
     if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
+    // Admission on the io thread, before anything is queued: what waits is bounded by max_jobs.
     if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
       s.jobs_in_flight.fetch_sub(1);
       return reply(error_reply({error_kind::unavailable,
                                 "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
     }
-    const std::string job_id = s.job_prefix + std::to_string(s.next_job.fetch_add(1));
-    {
-      std::lock_guard lk(s.jobs_mu);
-      job fresh;
-      fresh.id = job_id;
-      fresh.kind = identify ? "identify" : "analyze";
-      s.jobs[job_id] = std::move(fresh);
-      s.job_order.push_back(job_id);
-      while (s.job_order.size() > daemon_state::max_kept_jobs) {
-        s.jobs.erase(s.job_order.front());
-        s.job_order.pop_front();
+    boost::asio::post(s.workers, [&s, in = std::move(in), identify, async, reply]() mutable {
+      // Parsing the upload (multipart, sha256 of each input: tens of ms for megabytes) is CPU work:
+      // it runs on the worker, never on an io thread.
+      auto req = parse_measurement(in, identify, s.settings);
+      if (!req) {
+        s.jobs_in_flight.fetch_sub(1);
+        return reply(error_reply(req.error()));
       }
-    }
-    s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).inc();
-    auto set_state = [&s, job_id](const std::string& state, const std::string& stage, const json& result, const json& err) {
-      json msg{{"job", job_id}, {"state", state}, {"stage", stage}};
+      const std::string job_id = s.job_prefix + std::to_string(s.next_job.fetch_add(1));
       {
         std::lock_guard lk(s.jobs_mu);
-        auto it = s.jobs.find(job_id);
-        if (it != s.jobs.end()) {
-          it->second.state = state;
-          it->second.stage = stage;
-          if (!result.is_null()) it->second.result = result;
-          if (!err.is_null()) it->second.error = err;
+        job fresh;
+        fresh.id = job_id;
+        fresh.kind = identify ? "identify" : "analyze";
+        s.jobs[job_id] = std::move(fresh);
+        s.job_order.push_back(job_id);
+        while (s.job_order.size() > daemon_state::max_kept_jobs) {
+          s.jobs.erase(s.job_order.front());
+          s.job_order.pop_front();
         }
       }
-      if (!err.is_null()) msg["error"] = err;
-      const bool final = state == "done" || state == "failed";
-      s.hub.broadcast("job", msg, final ? msg_priority::must_deliver : msg_priority::normal);
-    };
-    set_state("queued", "", nullptr, nullptr);
-    auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply]() {
-      const auto t0 = std::chrono::steady_clock::now();
-      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).dec();
-      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
-      auto finish = [&](http_reply r) {
-        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).dec();
-        s.jobs_in_flight.fetch_sub(1);
-        if (!async) reply(std::move(r));
-      };
-      auto fail_job = [&](const error& e) {
-        const http_reply r = error_reply(e);
-        set_state("failed", "", nullptr, json::parse(r.body)["error"]);
-        finish(r);
-      };
-      try {
-        set_state("running", "decode", nullptr, nullptr);
-        auto cfg = pipeline::parse_config(req->cfg_text, req->cfg_name);
-        if (!cfg) return fail_job(cfg.error());
-        pipeline::analyze_options ao;
-        ao.measure = req->measure;
-        ao.background = req->background ? &*req->background : nullptr;
-        ao.reference = req->reference ? &*req->reference : nullptr;
-        ao.geometry = req->geometry;
-        ao.maps = true;
-        // The calibration: the one named, else the active one (none = uncalibrated, flagged).
-        auto cal = s.on_db([&s, id = req->calibration_id]() -> pipeline::result<std::optional<calibration_record>> {
-          std::optional<long long> use = id;
-          if (!use) {
-            auto a = s.history->active_calibration();
-            if (!a) return tl::unexpected(from_store(a.error()));
-            use = *a;
+      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).inc();
+      auto set_state = [&s, job_id](const std::string& state, const std::string& stage, const json& result, const json& err) {
+        json msg{{"job", job_id}, {"state", state}, {"stage", stage}};
+        {
+          std::lock_guard lk(s.jobs_mu);
+          auto it = s.jobs.find(job_id);
+          if (it != s.jobs.end()) {
+            it->second.state = state;
+            it->second.stage = stage;
+            if (!result.is_null()) it->second.result = result;
+            if (!err.is_null()) it->second.error = err;
           }
-          if (!use) return std::optional<calibration_record>{};
-          auto c = s.history->get_calibration(*use);
-          if (!c) return tl::unexpected(from_store(c.error()));
-          return std::optional<calibration_record>(std::move(*c));
-        });
-        if (!cal) return fail_job(cal.error());
-        if (*cal) {
-          auto c = pipeline::calibration_from_json((*cal)->calibration, "calibration " + std::to_string((*cal)->id));
-          if (!c) return fail_job({error_kind::internal, c.error(), ""});
-          ao.calibration = std::move(*c);
-          ao.calibration_name = "calibration " + std::to_string((*cal)->id) + " (" + (*cal)->name + ")";
-          req->input_hashes["calibration"] = hash_of((*cal)->calibration.dump());
         }
-        set_state("running", "dsp", nullptr, nullptr);
-        auto a = pipeline::analyze(*cfg, req->capture, ao);
-        if (!a) return fail_job(a.error());
-        s.metrics.histogram("llmaterial_dsp_ms_per_frame", "DSP time per frame", {0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 25, 100})
-            .with({})
-            .observe(a->timings.dsp_ms / std::max<std::size_t>(1, a->capture.report.frames));
-        json out = pipeline::analysis_to_json(*a);
-        json params = {{"job", job_id}, {"parameters", out["parameters"]}, {"uncertainty", out["uncertainty"]}, {"flags", out["flags"]}};
-        s.hub.broadcast("parameters", params, msg_priority::normal);
-        if (a->maps) {
-          s.hub.broadcast("maps", {{"job", job_id}, {"rd", pipeline::map_to_json(a->maps->rd)}, {"ra", pipeline::map_to_json(a->maps->ra)},
-                                   {"target", {{"range_m", a->em.range_m}, {"angle_deg", a->em.angle_deg}, {"velocity_mps", a->em.velocity_mps}}}},
-                          msg_priority::bulk);
-        }
-        json timings = pipeline::timings_to_json(a->timings);
-        identification_record rec;
-        rec.kind = identify ? "identify" : "analyze";
-        if (identify) {
-          set_state("running", "retrieval", nullptr, nullptr);
-          pipeline::identify_options io;
-          io.rag = req->rag;
-          io.retrieval.k = req->top_k;
-          // Retrieval on the database thread (the store has one owner); reasoning on this worker,
-          // so a slow LLM never holds SQLite.
-          const rag::measurement meas = pipeline::measurement_of(*a);
-          auto retrieved = s.on_db([&s, &meas, io]() {
-            pipeline::identify_options only_retrieve = io;
-            return pipeline::identify_measurement(meas, &*s.kb, only_retrieve, [](const rag::measurement&, std::span<const rag::hit>, bool) {
-              return rag::identification{};
-            });
+        if (!err.is_null()) msg["error"] = err;
+        const bool final = state == "done" || state == "failed";
+        s.hub.broadcast("job", msg, final ? msg_priority::must_deliver : msg_priority::normal);
+      };
+      set_state("queued", "", nullptr, nullptr);
+      auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply]() {
+        const auto t0 = std::chrono::steady_clock::now();
+        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).dec();
+        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
+        auto finish = [&](http_reply r) {
+          s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).dec();
+          s.jobs_in_flight.fetch_sub(1);
+          if (!async) reply(std::move(r));
+        };
+        auto fail_job = [&](const error& e) {
+          const http_reply r = error_reply(e);
+          set_state("failed", "", nullptr, json::parse(r.body)["error"]);
+          finish(r);
+        };
+        try {
+          set_state("running", "decode", nullptr, nullptr);
+          auto cfg = pipeline::parse_config(req->cfg_text, req->cfg_name);
+          if (!cfg) return fail_job(cfg.error());
+          pipeline::analyze_options ao;
+          ao.measure = req->measure;
+          ao.background = req->background ? &*req->background : nullptr;
+          ao.reference = req->reference ? &*req->reference : nullptr;
+          ao.geometry = req->geometry;
+          ao.maps = true;
+          // The calibration: the one named, else the active one (none = uncalibrated, flagged).
+          auto cal = s.on_db([&s, id = req->calibration_id]() -> pipeline::result<std::optional<calibration_record>> {
+            std::optional<long long> use = id;
+            if (!use) {
+              auto a = s.history->active_calibration();
+              if (!a) return tl::unexpected(from_store(a.error()));
+              use = *a;
+            }
+            if (!use) return std::optional<calibration_record>{};
+            auto c = s.history->get_calibration(*use);
+            if (!c) return tl::unexpected(from_store(c.error()));
+            return std::optional<calibration_record>(std::move(*c));
           });
-          if (!retrieved) return fail_job(retrieved.error());
-          set_state("running", "reasoning", nullptr, nullptr);
-          const auto r0 = std::chrono::steady_clock::now();
-          if (req->model.empty()) {
-            retrieved->id = s.reason(meas, retrieved->hits, io.rag);
-          } else {  // options.model: the daemon's endpoints with another model
-            llm::llm_settings other = s.settings.llm;
-            for (auto& e : other.endpoints) e.model = req->model;
-            retrieved->id = llm::make_reasoner(other)(meas, retrieved->hits, io.rag);
+          if (!cal) return fail_job(cal.error());
+          if (*cal) {
+            auto c = pipeline::calibration_from_json((*cal)->calibration, "calibration " + std::to_string((*cal)->id));
+            if (!c) return fail_job({error_kind::internal, c.error(), ""});
+            ao.calibration = std::move(*c);
+            ao.calibration_name = "calibration " + std::to_string((*cal)->id) + " (" + (*cal)->name + ")";
+            req->input_hashes["calibration"] = hash_of((*cal)->calibration.dump());
           }
-          retrieved->reasoning_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - r0).count();
-          if (!retrieved->id.warnings.empty())
-            s.metrics.counter("llmaterial_llm_errors_total", "Identifications with LLM warnings (fallback, truncation)").with({}).inc();
-          out["identification"] = pipeline::identification_to_json(*retrieved);
-          timings["retrieval"] = retrieved->retrieval_ms;
-          timings["reasoning"] = retrieved->reasoning_ms;
-          rec.backend = retrieved->id.backend;
-          rec.material = retrieved->id.material;
-          rec.category = retrieved->id.category;
-          rec.confidence = retrieved->id.confidence;
+          set_state("running", "dsp", nullptr, nullptr);
+          auto a = pipeline::analyze(*cfg, req->capture, ao);
+          if (!a) return fail_job(a.error());
+          s.metrics.histogram("llmaterial_dsp_ms_per_frame", "DSP time per frame", {0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 25, 100})
+              .with({})
+              .observe(a->timings.dsp_ms / std::max<std::size_t>(1, a->capture.report.frames));
+          json out = pipeline::analysis_to_json(*a);
+          json params = {{"job", job_id}, {"parameters", out["parameters"]}, {"uncertainty", out["uncertainty"]}, {"flags", out["flags"]}};
+          s.hub.broadcast("parameters", params, msg_priority::normal);
+          if (a->maps) {
+            s.hub.broadcast("maps", {{"job", job_id}, {"rd", pipeline::map_to_json(a->maps->rd)}, {"ra", pipeline::map_to_json(a->maps->ra)},
+                                     {"target", {{"range_m", a->em.range_m}, {"angle_deg", a->em.angle_deg}, {"velocity_mps", a->em.velocity_mps}}}},
+                            msg_priority::bulk);
+          }
+          json timings = pipeline::timings_to_json(a->timings);
+          identification_record rec;
+          rec.kind = identify ? "identify" : "analyze";
+          if (identify) {
+            set_state("running", "retrieval", nullptr, nullptr);
+            pipeline::identify_options io;
+            io.rag = req->rag;
+            io.retrieval.k = req->top_k;
+            // Retrieval on the database thread (the store has one owner); reasoning on this worker,
+            // so a slow LLM never holds SQLite.
+            const rag::measurement meas = pipeline::measurement_of(*a);
+            auto retrieved = s.on_db([&s, &meas, io]() {
+              pipeline::identify_options only_retrieve = io;
+              auto r = pipeline::identify_measurement(meas, &*s.kb, only_retrieve, [](const rag::measurement&, std::span<const rag::hit>, bool) {
+                return rag::identification{};
+              });
+              if (!r) r.error().where = "knowledge base";  // not the file's path
+              return r;
+            });
+            if (!retrieved) return fail_job(retrieved.error());
+            set_state("running", "reasoning", nullptr, nullptr);
+            const auto r0 = std::chrono::steady_clock::now();
+            if (s.settings.llm_backend == "builtin") {
+              retrieved->id = s.reason(meas, retrieved->hits, io.rag);
+            } else {
+              // This job's own settings: options.model if given, and its tokens streamed to /ws.
+              llm::llm_settings mine = s.settings.llm;
+              if (!req->model.empty())
+                for (auto& e : mine.endpoints) e.model = req->model;
+              mine.on_token = [&s, job_id](std::string_view channel, std::string_view text) {
+                s.hub.broadcast("llm_token", {{"job", job_id}, {"channel", channel}, {"text", text}}, msg_priority::normal);
+              };
+              retrieved->id = llm::make_reasoner(mine)(meas, retrieved->hits, io.rag);
+            }
+            retrieved->reasoning_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - r0).count();
+            if (!retrieved->id.warnings.empty())
+              s.metrics.counter("llmaterial_llm_errors_total", "Identifications with LLM warnings (fallback, truncation)").with({}).inc();
+            out["identification"] = pipeline::identification_to_json(*retrieved);
+            timings["retrieval"] = retrieved->retrieval_ms;
+            timings["reasoning"] = retrieved->reasoning_ms;
+            rec.backend = retrieved->id.backend;
+            rec.material = retrieved->id.material;
+            rec.category = retrieved->id.category;
+            rec.confidence = retrieved->id.confidence;
+          }
+          timings["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+          set_state("running", "storing", nullptr, nullptr);
+          out["job"] = job_id;
+          out["timings_ms"] = timings;
+          out["input_hashes"] = req->input_hashes;
+          rec.input_hashes = req->input_hashes;
+          rec.result = out;
+          rec.timings_ms = timings;
+          auto stored = s.on_db([&s, &rec]() { return s.history->add_identification(rec); });
+          if (!stored) return fail_job(from_store(stored.error()));
+          out["id"] = *stored;
+          s.hub.broadcast("result", {{"job", job_id}, {"id", *stored}, {"kind", rec.kind}, {"result", out}}, msg_priority::must_deliver);
+          set_state("done", "", out, nullptr);
+          finish(json_reply(200, out));
+        } catch (const std::exception& e) {
+          fail_job({error_kind::internal, e.what(), ""});
         }
-        timings["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-        set_state("running", "storing", nullptr, nullptr);
-        out["job"] = job_id;
-        out["timings_ms"] = timings;
-        out["input_hashes"] = req->input_hashes;
-        rec.input_hashes = req->input_hashes;
-        rec.result = out;
-        rec.timings_ms = timings;
-        auto stored = s.on_db([&s, &rec]() { return s.history->add_identification(rec); });
-        if (!stored) return fail_job(from_store(stored.error()));
-        out["id"] = *stored;
-        s.hub.broadcast("result", {{"job", job_id}, {"id", *stored}, {"kind", rec.kind}, {"result", out}}, msg_priority::must_deliver);
-        set_state("done", "", out, nullptr);
-        finish(json_reply(200, out));
-      } catch (const std::exception& e) {
-        fail_job({error_kind::internal, e.what(), ""});
-      }
-    };
-    boost::asio::post(s.workers, std::move(work));
-    if (async) reply(json_reply(202, {{"job", job_id}, {"state", "queued"}}));
+      };
+      if (async) reply(json_reply(202, {{"job", job_id}, {"state", "queued"}}));
+      work();
+    });
     return;
   }
   if (p.rfind("/jobs/", 0) == 0) {
@@ -603,14 +623,12 @@ void api::handle(http_in in, reply_fn reply) {
   // ---- history
   if (p == "/identifications") {
     if (m != "GET") return method_not_allowed("GET");
-    int limit = 50;
-    long long offset = 0;
-    try {
-      if (in.query.count("limit")) limit = std::stoi(in.query["limit"]);
-      if (in.query.count("offset")) offset = std::stoll(in.query["offset"]);
-    } catch (const std::exception&) {
-      return reply(error_reply({error_kind::invalid_argument, "limit and offset must be integers", p}));
-    }
+    const auto limit_v = in.query.count("limit") ? parse_int(in.query["limit"], 1, history_store::max_page) : std::optional<long long>(50);
+    const auto offset_v = in.query.count("offset") ? parse_int(in.query["offset"], 0, (1LL << 53)) : std::optional<long long>(0);
+    if (!limit_v || !offset_v)
+      return reply(error_reply({error_kind::invalid_argument, "limit must be an integer 1..1000 and offset an integer >= 0", p}));
+    const int limit = static_cast<int>(*limit_v);
+    const long long offset = *offset_v;
     return on_db([&s, limit, offset]() {
       auto page = s.history->list_identifications(limit, offset);
       if (!page) return error_reply(from_store(page.error()));
@@ -733,20 +751,18 @@ void api::handle(http_in in, reply_fn reply) {
     const std::string q = in.query.count("q") ? in.query["q"] : "";
     if (q.find_first_not_of(" \t\r\n") == std::string::npos)
       return reply(error_reply({error_kind::invalid_argument, "q (the search text) is required", "/kb/search"}));
-    int k = 6;
+    const auto k_v = in.query.count("k") ? parse_int(in.query["k"], 1, 50) : std::optional<long long>(6);
     std::optional<rag::reflection_target> target;
-    try {
-      if (in.query.count("k")) k = std::stoi(in.query["k"]);
-      if (in.query.count("fresnel")) {
-        const double g = std::stod(in.query["fresnel"]);
-        const double sigma = in.query.count("fresnel_sigma") ? std::stod(in.query["fresnel_sigma"]) : 0.03;
-        if (!(g >= 0 && g <= 1) || !(sigma > 0 && sigma <= 1)) throw std::invalid_argument("range");
-        target = rag::reflection_target{g, sigma, sigma};
-      }
-    } catch (const std::exception&) {
-      return reply(error_reply({error_kind::invalid_argument, "k must be an integer 1..50, fresnel a number in [0, 1], fresnel_sigma in (0, 1]", "/kb/search"}));
+    bool ok = k_v.has_value();
+    if (ok && in.query.count("fresnel")) {
+      const auto g = parse_number(in.query["fresnel"]);
+      const auto sigma = in.query.count("fresnel_sigma") ? parse_number(in.query["fresnel_sigma"]) : std::optional<double>(0.03);
+      ok = g && sigma && *g >= 0 && *g <= 1 && *sigma > 0 && *sigma <= 1;
+      if (ok) target = rag::reflection_target{*g, *sigma, *sigma};
     }
-    if (k < 1 || k > 50) return reply(error_reply({error_kind::invalid_argument, "k must be an integer 1..50", "/kb/search"}));
+    if (!ok)
+      return reply(error_reply({error_kind::invalid_argument, "k must be an integer 1..50, fresnel a number in [0, 1], fresnel_sigma in (0, 1]", "/kb/search"}));
+    const int k = static_cast<int>(*k_v);
     return on_db([&s, q, k, target]() {
       rag::retrieval_options ro;
       ro.k = k;
@@ -786,12 +802,15 @@ void api::handle(http_in in, reply_fn reply) {
       if (std::find(known.begin(), known.end(), part.name) == known.end())
         return reply(error_reply({error_kind::invalid_argument, "unknown form field '" + part.name + "' (capture, config, background, sphere_diameter_m, name, options)", ""}));
     }
+    if (auto dup = reject_duplicates(*parts); !dup) return reply(error_reply(dup.error()));
     const auto* cap = find_part(*parts, "capture");
     const auto* dia = find_part(*parts, "sphere_diameter_m");
     if (!cap) return reply(error_reply({error_kind::invalid_argument, "the form field 'capture' (the sphere capture) is required", ""}));
     if (cap->data.empty()) return reply(error_reply({error_kind::invalid_capture, "the sphere capture is empty (0 bytes)", "field 'capture'"}));
     if (!dia) return reply(error_reply({error_kind::invalid_argument, "the form field 'sphere_diameter_m' is required (e.g. 0.063)", ""}));
-    const auto d = parse_number(dia->data);
+    std::string dia_text = dia->data;
+    while (!dia_text.empty() && std::isspace(static_cast<unsigned char>(dia_text.back()))) dia_text.pop_back();
+    const auto d = parse_number(dia_text);
     if (!d || *d <= 0 || *d > 1)
       return reply(error_reply({error_kind::invalid_argument, "must be a diameter in metres in (0, 1]", "field 'sphere_diameter_m'"}));
     // The same options as /analyze for reading the capture (layout, iq, search window, doa).
@@ -878,8 +897,11 @@ void api::handle(http_in in, reply_fn reply) {
     if (m != "POST") return method_not_allowed("POST");
     const json j = json::parse(in.body, nullptr, false);
     const std::string token = j.is_object() && j.contains("token") && j["token"].is_string() ? j["token"].get<std::string>() : "";
-    if (!authorized("Bearer " + token, ""))
-      return reply(error_reply({error_kind::unauthorized, "wrong token", "/login"}));
+    if (!authorized("Bearer " + token, "")) {
+      http_reply r = error_reply({error_kind::unauthorized, "wrong token", "/login"});
+      r.headers.emplace_back("WWW-Authenticate", "Bearer");
+      return reply(std::move(r));
+    }
     http_reply r = json_reply(200, {{"status", "ok"}});
     if (!s.settings.token.empty())
       r.headers.emplace_back("Set-Cookie", "llmaterial_token=" + token + "; Path=/; HttpOnly; SameSite=Strict");

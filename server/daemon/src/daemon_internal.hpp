@@ -107,6 +107,7 @@ struct daemon_state {
   std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
   boost::asio::thread_pool workers;
   boost::asio::thread_pool db_thread{1};  ///< the one serial executor that owns SQLite
+  boost::asio::thread_pool probe_thread{1};  ///< /healthz's LLM probe: never behind DSP jobs, never on SQLite
   std::optional<pipeline::knowledge_base> kb;   ///< touched only on db_thread
   std::optional<history_store> history;         ///< touched only on db_thread
   pipeline::reasoner reason;

@@ -123,12 +123,21 @@ std::string route_label(const std::string& method, const std::string& path) {
       {"/jobs/", "/jobs/{id}"}, {"/calibrations/", "/calibrations/{id}"}};
   static const std::vector<std::string> exact = {"/", "/healthz", "/metrics", "/openapi.json", "/analyze", "/identify",
                                                  "/kb/documents", "/kb/search", "/kb/reindex", "/identifications",
-                                                 "/calibrations", "/calibrations/active", "/ws"};
+                                                 "/calibrations", "/calibrations/active", "/ws", "/login"};
   for (const auto& e : exact)
     if (path == e) return e;
   for (const auto& [p, label] : prefixes)
     if (path.rfind(p, 0) == 0) return label;
-  return method == "GET" ? "static" : "other";
+  return method == "GET" || method == "HEAD" ? "static" : "other";
+}
+
+// Without the token: the page and its files (they hold no data), the API description, the login,
+// and a health check that says only status and version.
+bool is_public(const std::string& method, const std::string& path) {
+  const std::string route = route_label(method, path);
+  const bool is_get = method == "GET" || method == "HEAD";
+  return (is_get && (route == "static" || route == "/" || route == "/healthz" || route == "/openapi.json")) ||
+         (method == "POST" && path == "/login");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -290,6 +299,21 @@ class http_session : public std::enable_shared_from_this<http_session> {
     if (ec) return on_read(ec, n);
     stream_.expires_after(ms_of(s_.settings.request_timeout_s));
     const auto& h = parser_->get();
+    {
+      // The token is checked before the body is read: without it nobody makes the daemon buffer an upload.
+      std::string path;
+      std::map<std::string, std::string> q;
+      split_target(std::string(h.target()), path, q);
+      const std::string method(h.method_string());
+      if (!websocket::is_upgrade(h) && !is_public(method, path) &&
+          !api_.authorized(std::string(h[http::field::authorization]), std::string(h[http::field::cookie]))) {
+        keep_alive_ = false;
+        drain_ = true;
+        http_reply r = error_reply({pipeline::error_kind::unauthorized, "a valid token is required (Authorization: Bearer TOKEN, or the login cookie)", path});
+        r.headers.emplace_back("WWW-Authenticate", "Bearer");
+        return write(std::move(r), method, path);
+      }
+    }
     if (const auto len = parser_->content_length(); len && *len > s_.settings.body_limit_bytes) {
       // Refused before a byte of the body is read (and before any 100 Continue).
       keep_alive_ = false;
@@ -298,8 +322,11 @@ class http_session : public std::enable_shared_from_this<http_session> {
                                 "the request body (" + std::to_string(*len) + " bytes) is larger than the limit of " +
                                     std::to_string(s_.settings.body_limit_bytes) + " bytes (body_limit_bytes)",
                                 ""}),
-                   std::string(h.method_string()), std::string(h.target()));
+                   std::string(h.method_string()), std::string(h.target()).substr(0, std::string(h.target()).find('?')));
     }
+    // Beast reads min(64 KiB, free capacity) per call: with the few KiB a header leaves free, a
+    // 6 MB upload took ~1500 reads and 150 ms. Room for 64 KiB reads makes it ~100 reads.
+    if (buffer_.capacity() < 128 * 1024) buffer_.reserve(128 * 1024);
     if (beast::iequals(h[http::field::expect], "100-continue")) {
       // curl and browsers wait for this before sending a large body.
       auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, 11);
@@ -366,17 +393,6 @@ class http_session : public std::enable_shared_from_this<http_session> {
     in.body = std::move(req.body());
     started_ = std::chrono::steady_clock::now();
     const std::string method = in.method, path = in.path;
-    // Without the token: the page and its files (they hold no data), the API description, the
-    // login, and a health check that says only status and version.
-    const std::string route = route_label(method, path);
-    const bool is_get = method == "GET" || method == "HEAD";
-    const bool public_route = (is_get && (route == "static" || route == "/" || route == "/healthz" || route == "/openapi.json")) ||
-                              (method == "POST" && path == "/login");
-    if (!authorized && !public_route) {
-      http_reply r = error_reply({pipeline::error_kind::unauthorized, "a valid token is required (Authorization: Bearer TOKEN, or the login cookie)", path});
-      r.headers.emplace_back("WWW-Authenticate", "Bearer");
-      return write(std::move(r), method, path);
-    }
     if (!authorized) in.query["_public"] = "1";  // healthz without the token says only status and version
     auto self = shared_from_this();
     api_.handle(std::move(in), [self, method, path](http_reply r) {
@@ -448,7 +464,7 @@ class http_session : public std::enable_shared_from_this<http_session> {
   std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
   bool keep_alive_ = true;
   bool served_ = false;
-  bool drain_ = false;            ///< read away the rest of a refused upload before closing
+  bool drain_ = false;  ///< read away the rest of a refused upload before closing
   std::size_t drained_ = 0;
   std::vector<char> scratch_;  ///< a request was answered on this connection (the next wait is idle_timeout_s)
 };
@@ -513,8 +529,8 @@ pipeline::result<std::unique_ptr<server>> server::start(daemon_settings settings
   auto& st = p->state;
   {
     std::random_device rd;
-    char prefix[16];
-    std::snprintf(prefix, sizeof prefix, "%06x-", static_cast<unsigned>(rd() & 0xffffff));
+    char prefix[24];
+    std::snprintf(prefix, sizeof prefix, "%06x%06x-", static_cast<unsigned>(rd() & 0xffffff), static_cast<unsigned>(rd() & 0xffffff));
     st.job_prefix = prefix;
   }
   st.web_dir = st.settings.web_dir.empty() ? std::string(LLMATERIAL_WEB_DIR) : st.settings.web_dir.string();
@@ -576,6 +592,7 @@ void server::stop() {
     for (auto& t : impl_->io_threads)
       if (t.joinable()) t.join();
     st.workers.join();
+    st.probe_thread.join();
     st.on_db([&st] {
       st.kb.reset();
       st.history.reset();

@@ -89,13 +89,23 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
   const std::string instructions = answer_instructions(prompt.chunk_ids);
 
   // Pass 1: free reasoning, bounded so that the answer pass still fits the context window.
+  // Live pieces for dashboards: separate thinking fields go out as they are; content is split at
+  // inline <think> tags (deepseek-r1 style) so thinking never shows as the answer.
+  think_splitter splitter;
+  auto forward = [&](std::string_view thinking, std::string_view content) {
+    if (!settings.on_token) return;
+    if (!thinking.empty()) settings.on_token("thinking", thinking);
+    if (!content.empty()) splitter.feed(content, settings.on_token);
+  };
   chat_request r1;
+  r1.on_piece = forward;
   r1.messages = prompt.messages;
   r1.think = e.think;
   r1.deadline = deadline;
   r1.max_tokens = std::max(256, e.num_ctx - prompt.estimated_tokens - estimate_tokens(instructions) -
                                     answer_reserve_tokens);
   auto p1 = chat(e, r1);
+  if (settings.on_token) splitter.finish(settings.on_token);
   if (!p1) return tl::unexpected(p1.error());
   const char* reason_field = e.kind == "ollama" ? "done_reason" : "finish_reason";
   if (p1->finish_reason == "length")
@@ -118,6 +128,7 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
                        " tokens to fit num_ctx " + std::to_string(e.num_ctx) + " in the answer pass");
   }
   chat_request r2;
+  r2.on_piece = forward;
   r2.messages = prompt.messages;
   if (!blank(reasoning)) r2.messages.push_back({"assistant", reasoning});
   r2.messages.push_back({"user", instructions});
@@ -131,6 +142,7 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
   const int tries = 1 + std::max(0, settings.max_retries_invalid);
   for (int t = 0; t < tries && !id; ++t) {
     auto p2 = chat(e, r2);
+    if (settings.on_token) splitter.finish(settings.on_token);
     if (!p2) return tl::unexpected(p2.error());
     std::string text = p2->content;
     // vLLM with a reasoning parser may put the constrained JSON in the reasoning field (vllm#41132).

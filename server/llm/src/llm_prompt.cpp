@@ -284,4 +284,36 @@ tl::expected<nlohmann::json, std::string> parse_answer_json(std::string_view tex
   }
 }
 
+void think_splitter::feed(std::string_view piece, const std::function<void(std::string_view, std::string_view)>& emit) {
+  std::string buf = held_ + std::string(piece);
+  held_.clear();
+  std::size_t i = 0;
+  while (i < buf.size()) {
+    const std::string_view tag = inside_ ? "</think>" : "<think>";
+    const auto lt = buf.find('<', i);
+    if (lt == std::string::npos) {
+      emit(inside_ ? "thinking" : "answer", std::string_view(buf).substr(i));
+      return;
+    }
+    if (lt > i) emit(inside_ ? "thinking" : "answer", std::string_view(buf).substr(i, lt - i));
+    const std::string_view rest = std::string_view(buf).substr(lt);
+    if (rest.size() < tag.size() && tag.substr(0, rest.size()) == rest) {
+      held_ = std::string(rest);  // maybe the start of a tag: wait for the next piece
+      return;
+    }
+    if (rest.substr(0, tag.size()) == tag) {
+      inside_ = !inside_;
+      i = lt + tag.size();
+    } else {
+      emit(inside_ ? "thinking" : "answer", "<");
+      i = lt + 1;
+    }
+  }
+}
+
+void think_splitter::finish(const std::function<void(std::string_view, std::string_view)>& emit) {
+  if (!held_.empty()) emit(inside_ ? "thinking" : "answer", held_);
+  held_.clear();
+}
+
 }  // namespace llmaterial::llm

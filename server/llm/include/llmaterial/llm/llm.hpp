@@ -51,6 +51,10 @@ struct llm_settings {
   std::vector<llm_endpoint> endpoints;
   int max_retries_invalid = 1;     ///< extra answer calls when the final JSON fails validation
   double unhealthy_for_s = 30;     ///< how long a failed endpoint is skipped before a health check
+  /// Runtime hook, not read from config: every streamed piece as it arrives, with its channel —
+  /// "thinking" (Ollama `thinking`, `reasoning_content`, text inside `<think>` tags) or "answer".
+  /// Called from the calling thread; may be empty.
+  std::function<void(std::string_view channel, std::string_view text)> on_token;
 };
 
 /// "ollama at http://127.0.0.1:11434 (model qwen3:8b)" — how messages name an endpoint.
@@ -116,6 +120,20 @@ std::string retry_instructions(const std::string& problem, const std::vector<lon
 /// Extracts the JSON object from an answer text: strips <think>…</think> and ``` fences, takes the
 /// outermost {...}. Errors: what is wrong and a prefix of the text.
 tl::expected<nlohmann::json, std::string> parse_answer_json(std::string_view text);
+/// The streaming form of split_think_tags: feed content pieces as they arrive (a tag may be split
+/// across pieces); `emit(channel, text)` gets "thinking" for text inside <think>…</think> and
+/// "answer" for the rest. Holds back at most a partial tag ("<thi") between pieces.
+class think_splitter {
+ public:
+  void feed(std::string_view piece, const std::function<void(std::string_view, std::string_view)>& emit);
+  /// Delivers a held-back partial tag as text at the end of the stream.
+  void finish(const std::function<void(std::string_view, std::string_view)>& emit);
+
+ private:
+  std::string held_;
+  bool inside_ = false;
+};
+
 /// Splits inline reasoning tags off a text: returns {answer without tags, text inside the tags}.
 /// Handles an unterminated <think> (all thinking) and a lone </think> (everything before it).
 std::pair<std::string, std::string> split_think_tags(std::string_view text);
