@@ -704,7 +704,7 @@ result<void> knowledge_store::remove_document(long long id) {
 namespace {
 
 result<std::vector<std::vector<float>>> embed_all(embedder& emb, const std::vector<std::string>& texts,
-                                                  std::string_view what) {
+                                                  std::string_view what, const ingest_progress& progress = {}) {
   std::vector<std::vector<float>> out;
   out.reserve(texts.size());
   const int dim = emb.dimension();
@@ -720,6 +720,7 @@ result<std::vector<std::vector<float>>> embed_all(embedder& emb, const std::vect
     if (batch->size() != n)
       return fail(error_kind::backend, std::string(what) + ": embedder " + emb.model() + " returned " +
                                            std::to_string(batch->size()) + " vectors for " + std::to_string(n) + " texts");
+    if (progress) progress("embedding", b + n, texts.size());
     for (std::size_t i = 0; i < n; ++i) {
       auto& v = (*batch)[i];
       if (int(v.size()) != dim)
@@ -739,10 +740,12 @@ result<std::vector<std::vector<float>>> embed_all(embedder& emb, const std::vect
 }  // namespace
 
 result<ingest_report> knowledge_store::add_document(std::span<const std::byte> bytes, const std::string& name,
-                                                    embedder& emb, bool builtin, const chunk_options& options) {
+                                                    embedder& emb, bool builtin, const chunk_options& options,
+                                                    const ingest_progress& progress) {
   impl& m = *impl_;
   if (name.empty()) return fail(error_kind::invalid_argument, "add_document: the document needs a name (its file name)");
   if (auto r = m.check(emb, "ingesting '" + name + "'"); !r) return tl::unexpected(r.error());
+  if (progress) progress("parsing", 0, 0);
   auto parsed = parse_document(bytes, name);
   if (!parsed) return tl::unexpected(parsed.error());
 
@@ -772,19 +775,22 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
     if (rc != SQLITE_DONE) return m.fail_sql_u("looking up the content hash", rc);
   }
 
+  if (progress) progress("chunking", 0, 0);
   const std::vector<chunk> chunks = chunk_document(*parsed, options);
   if (chunks.empty())
     return fail(error_kind::no_text, "'" + name + "': no text left to index after chunking (headings or markup only?)");
   std::vector<std::string> texts;
   texts.reserve(chunks.size());
   for (const chunk& c : chunks) texts.push_back(c.text);
-  auto vectors = embed_all(emb, texts, "ingesting '" + name + "'");
+  if (progress) progress("embedding", 0, texts.size());
+  auto vectors = embed_all(emb, texts, "ingesting '" + name + "'", progress);
   if (!vectors) return tl::unexpected(vectors.error());
   std::vector<std::vector<detail::reflection_span>> spans;
   spans.reserve(texts.size());
   for (const std::string& t : texts) spans.push_back(detail::reflection_spans(t));
 
   // Everything is ready: one short write transaction.
+  if (progress) progress("indexing", texts.size(), texts.size());
   auto txn = impl::transaction::begin(m);
   if (!txn) return tl::unexpected(txn.error());
   const std::string model = emb.model();

@@ -467,8 +467,9 @@ TEST_F(Daemon, AsyncIdentifyStreamsJobAndResultOverWebSocket) {
   EXPECT_EQ(status["state"], "done");
   EXPECT_TRUE(status["result"]["identification"].is_object());
 
-  // Garbage on the socket: an error message (after any job messages still on their way), the
-  // connection stays.
+  // Garbage on the socket, and a "type" that is not a string: error messages (after any job
+  // messages still on their way), the connection and the daemon stay.
+  ws.write(net::buffer(std::string(R"({"type": 1})")));
   ws.write(net::buffer(std::string("not json")));
   std::string type;
   for (int i = 0; i < 20 && type != "error"; ++i) {
@@ -487,6 +488,17 @@ TEST_F(Daemon, AsyncIdentifyStreamsJobAndResultOverWebSocket) {
   }
   stopper.join();
   EXPECT_EQ(ec, beast::websocket::error::closed) << ec.message();
+}
+
+TEST_F(Daemon, WebSocketFromAnotherOriginIsRefused) {
+  const std::string upgrade = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(srv->port()) +
+                              "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                              "Sec-WebSocket-Version: 13\r\n";
+  const std::string evil = raw_exchange(upgrade + "Origin: http://evil.example\r\n\r\n");
+  EXPECT_EQ(evil.rfind("HTTP/1.1 401", 0), 0u) << evil;
+  const std::string same = raw_exchange(upgrade + "Origin: http://127.0.0.1:" + std::to_string(srv->port()) + "\r\n\r\n",
+                                        std::chrono::milliseconds(500));
+  EXPECT_EQ(same.rfind("HTTP/1.1 101", 0), 0u) << same;
 }
 
 TEST_F(Daemon, TokenIsRequiredWhenConfigured) {
@@ -613,6 +625,34 @@ TEST_F(DaemonLlm, ModelOptionIsSentToTheServer) {
   ASSERT_FALSE(chats.empty());
   EXPECT_EQ(chats.front().json["model"], "llama3.2:3b");
   EXPECT_EQ(r.body["identification"]["model"], "llama3.2:3b");
+}
+
+TEST_F(Daemon, IngestReportsEachStageOnTheWebSocket) {
+  ws_reader reader(srv->port(), R"({"type": "subscribe", "topics": ["kb_progress"]})");
+  std::string doc = "# Alumina\n\n";
+  for (int i = 0; i < 200; ++i) doc += "Alumina (Al2O3) ceramic, grade " + std::to_string(i) + ", has a relative permittivity of 9.8 at 60 GHz.\n\n";
+  form f;
+  f.file("file", "alumina.md", doc);
+  auto r = post_form("/kb/documents", f);
+  ASSERT_EQ(r.status, 201) << r.raw;
+  std::vector<std::string> stages;
+  json last_embedding;
+  for (int i = 0; i < 500 && (stages.empty() || stages.back() != "indexed"); ++i) {
+    beast::flat_buffer buf;
+    boost::system::error_code ec;
+    reader.ws.read(buf, ec);
+    ASSERT_FALSE(ec) << ec.message();
+    const json m = json::parse(beast::buffers_to_string(buf.data()));
+    if (m["type"] != "kb_progress") continue;
+    EXPECT_EQ(m["document"], "alumina.md");
+    if (m["stage"] == "embedding") last_embedding = m;
+    if (stages.empty() || stages.back() != m["stage"]) stages.push_back(m["stage"]);
+  }
+  const std::vector<std::string> want = {"queued", "parsing", "chunking", "embedding", "indexing", "indexed"};
+  EXPECT_EQ(stages, want);
+  ASSERT_TRUE(last_embedding.is_object());
+  EXPECT_EQ(last_embedding["done"], last_embedding["total"]);
+  EXPECT_GT(last_embedding["total"].get<int>(), 0);
 }
 
 // ---- the real binary: signals and kill -9

@@ -377,12 +377,13 @@ void api::handle(http_in in, reply_fn reply) {
 
   // ---- health and metrics
   if (p == "/healthz") {
-    if (m != "GET") return method_not_allowed("GET");
+    if (m != "GET" && m != "HEAD") return method_not_allowed("GET, HEAD");
     const bool pub = in.query.count("_public") > 0;
     json j{{"status", s.stopping ? "stopping" : "ok"}, {"version", LLMATERIAL_VERSION}};
     if (pub) return reply(json_reply(200, j));  // without the token: only that much
     // Store figures on the database thread, the LLM probe on a worker (never on the SQLite thread).
     boost::asio::post(s.probe_thread, [&s, j, reply]() mutable {  // not behind DSP jobs
+     try {
       s.on_db([&s, &j] {
         auto docs = s.kb->store.list_documents();
         j["documents"] = docs ? json(docs->size()) : json(nullptr);
@@ -404,18 +405,21 @@ void api::handle(http_in in, reply_fn reply) {
       j["jobs_in_flight"] = s.jobs_in_flight.load();
       j["workers"] = s.settings.workers;
       reply(json_reply(200, j));
+     } catch (const std::exception& e) {
+      reply(error_reply({error_kind::internal, e.what(), "/healthz"}));
+     }
     });
     return;
   }
   if (p == "/metrics") {
-    if (m != "GET") return method_not_allowed("GET");
+    if (m != "GET" && m != "HEAD") return method_not_allowed("GET, HEAD");
     http_reply r;
     r.content_type = std::string(metrics_content_type);
     r.body = s.metrics.render();
     return reply(std::move(r));
   }
   if (p == "/openapi.json") {
-    if (m != "GET") return method_not_allowed("GET");
+    if (m != "GET" && m != "HEAD") return method_not_allowed("GET, HEAD");
     std::ifstream f(fs::path(s.web_dir).parent_path() / "docs" / "openapi.json");
     if (!f) f.open(fs::path(s.web_dir) / "openapi.json");
     std::ostringstream os;
@@ -445,9 +449,11 @@ void api::handle(http_in in, reply_fn reply) {
                                 "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
     }
     boost::asio::post(s.workers, [&s, in = std::move(in), identify, async, reply]() mutable {
+     try {
       // Parsing the upload (multipart, sha256 of each input: tens of ms for megabytes) is CPU work:
       // it runs on the worker, never on an io thread.
       auto req = parse_measurement(in, identify, s.settings);
+      std::string().swap(in.body);  // the parts hold their own copies: let the upload go
       if (!req) {
         s.jobs_in_flight.fetch_sub(1);
         return reply(error_reply(req.error()));
@@ -489,8 +495,8 @@ void api::handle(http_in in, reply_fn reply) {
         s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
         auto finish = [&](http_reply r) {
           s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).dec();
+          if (!async) reply(std::move(r));  // before the count drops: stop() waits for the count
           s.jobs_in_flight.fetch_sub(1);
-          if (!async) reply(std::move(r));
         };
         auto fail_job = [&](const error& e) {
           const http_reply r = error_reply(e);
@@ -607,6 +613,10 @@ void api::handle(http_in in, reply_fn reply) {
       };
       if (async) reply(json_reply(202, {{"job", job_id}, {"state", "queued"}}));
       work();
+     } catch (const std::exception& e) {  // before the job existed (work() catches its own)
+      s.jobs_in_flight.fetch_sub(1);
+      reply(error_reply({error_kind::internal, e.what(), ""}));
+     }
     });
     return;
   }
@@ -683,12 +693,17 @@ void api::handle(http_in in, reply_fn reply) {
       int done = 0;
       for (const auto& f : *files) {
         const std::string name = fs::path(*f.filename).filename().string();
-        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "parsing"}, {"done", done}, {"total", total}}, msg_priority::normal);
-        auto r = pipeline::add_document(*s.kb, {reinterpret_cast<const std::byte*>(f.data.data()), f.data.size()}, name);
+        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "queued"}, {"file", done + 1}, {"files", total}}, msg_priority::normal);
+        // parsing → chunking → embedding (chunks done / total) → indexing, then indexed or failed.
+        auto stage = [&s, &name, done, total](std::string_view st, std::size_t n, std::size_t of) {
+          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", st}, {"done", n}, {"total", of}, {"file", done + 1}, {"files", total}},
+                          msg_priority::normal);
+        };
+        auto r = pipeline::add_document(*s.kb, {reinterpret_cast<const std::byte*>(f.data.data()), f.data.size()}, name, stage);
         ++done;
         if (!r) {
           if (!first_failure) first_failure = r.error();
-          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "failed"}, {"done", done}, {"total", total},
+          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "failed"}, {"file", done}, {"files", total},
                                           {"error", error_json(r.error())}}, msg_priority::must_deliver);
           results.push_back({{"name", name}, {"status", "failed"}, {"error", error_json(r.error())}});
           continue;
@@ -697,8 +712,8 @@ void api::handle(http_in in, reply_fn reply) {
         json d = document_json(r->document);
         d["result"] = r->result == rag::ingest_report::outcome::added ? "added" : r->result == rag::ingest_report::outcome::replaced ? "replaced" : "unchanged";
         d["warnings"] = r->warnings;
-        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "indexed"}, {"done", done}, {"total", total}, {"id", r->document.id}},
-                        msg_priority::must_deliver);
+        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "indexed"}, {"file", done}, {"files", total}, {"id", r->document.id},
+                                        {"chunks", r->document.chunks}}, msg_priority::must_deliver);
         results.push_back(std::move(d));
       }
       // All failed: the first failure's status and error; some failed: 201 with each file's outcome.
@@ -842,9 +857,10 @@ void api::handle(http_in in, reply_fn reply) {
     }
     boost::asio::post(s.workers, [&s, capture, background, cfg_text, cfg_name, name, measure, d = *d, reply]() {
       auto done = [&](http_reply r) {
-        s.jobs_in_flight.fetch_sub(1);
         reply(std::move(r));
+        s.jobs_in_flight.fetch_sub(1);
       };
+     try {
       auto cfg = pipeline::parse_config(cfg_text, cfg_name);
       if (!cfg) return done(error_reply(cfg.error()));
       auto cal = pipeline::calibrate(*cfg, *capture, background.get(), measure, d);
@@ -861,6 +877,9 @@ void api::handle(http_in in, reply_fn reply) {
       });
       if (!stored) return done(error_reply(from_store(stored.error())));
       done(json_reply(201, calibration_summary(*stored, std::nullopt)));
+     } catch (const std::exception& e) {
+      done(error_reply({error_kind::internal, e.what(), "/calibrations"}));
+     }
     });
     return;
   }
@@ -911,8 +930,8 @@ void api::handle(http_in in, reply_fn reply) {
   // ---- static files (the dashboard), from one root, no traversal
   if (m == "GET" || m == "HEAD") {
     std::string rel = p == "/" ? "index.html" : p.substr(1);
-    const fs::path root = fs::weakly_canonical(s.web_dir);
     std::error_code ec;
+    const fs::path root = fs::weakly_canonical(s.web_dir, ec);
     const fs::path file = fs::weakly_canonical(root / rel, ec);
     const auto rs = root.string(), fsr = file.string();
     if (ec || fsr.compare(0, rs.size(), rs) != 0 || (fsr.size() > rs.size() && fsr[rs.size()] != '/') || rel.find('\0') != std::string::npos)

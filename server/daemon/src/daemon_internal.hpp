@@ -85,9 +85,10 @@ class ws_hub {
 /// Runs `fn` on `ex` and waits for its result (for worker threads, never io threads).
 template <class Executor, class Fn>
 auto run_on(Executor ex, Fn fn) -> decltype(fn()) {
-  std::packaged_task<decltype(fn())()> task(std::move(fn));
-  auto fut = task.get_future();
-  boost::asio::post(ex, [&task] { task(); });
+  // Shared, so a task dropped unrun (a stopped pool) breaks the promise instead of hanging get().
+  auto task = std::make_shared<std::packaged_task<decltype(fn())()>>(std::move(fn));
+  auto fut = task->get_future();
+  boost::asio::post(ex, [task] { (*task)(); });
   return fut.get();
 }
 

@@ -14,6 +14,7 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
@@ -212,12 +213,14 @@ class ws_session : public ws_client, public std::enable_shared_from_this<ws_sess
     const std::string text = beast::buffers_to_string(in_.data());
     in_.consume(in_.size());
     const json j = json::parse(text, nullptr, false);
-    if (j.is_object() && j.value("type", "") == "subscribe" && j.contains("topics") && j["topics"].is_array()) {
+    // Only a string "type" counts: json::value() would throw on {"type": 1}, and nothing may throw here.
+    const std::string type = j.is_object() && j.contains("type") && j["type"].is_string() ? j["type"].get<std::string>() : "";
+    if (type == "subscribe" && j.contains("topics") && j["topics"].is_array()) {
       topics_.clear();
       for (const auto& t : j["topics"])
         if (t.is_string() && topics_.size() < 64) topics_.insert(t.get<std::string>());
       send("subscribed", {{"topics", topics_}}, msg_priority::must_deliver);
-    } else if (j.is_object() && j.value("type", "") == "ping") {
+    } else if (type == "ping") {
       send("pong", json::object(), msg_priority::normal);
     } else {
       send("error", {{"error", {{"type", "invalid_argument"},
@@ -305,8 +308,37 @@ class http_session : public std::enable_shared_from_this<http_session> {
       std::map<std::string, std::string> q;
       split_target(std::string(h.target()), path, q);
       const std::string method(h.method_string());
-      if (!websocket::is_upgrade(h) && !is_public(method, path) &&
-          !api_.authorized(std::string(h[http::field::authorization]), std::string(h[http::field::cookie]))) {
+      const bool upgrade = websocket::is_upgrade(h);
+      const bool authorized = api_.authorized(std::string(h[http::field::authorization]), std::string(h[http::field::cookie])) ||
+                              (upgrade && q.count("token") && api_.authorized("Bearer " + q["token"], ""));
+      // Routes open to anyone take no body worth buffering (a login is a few bytes).
+      if (!authorized || upgrade) {
+        const std::size_t small = method == "POST" ? 4096 : 0;
+        parser_->body_limit(small);  // chunked bodies
+        if (const auto len = parser_->content_length(); len && *len > small) {
+          keep_alive_ = false;
+          drain_ = true;
+          return write(error_reply({pipeline::error_kind::too_large, "this request takes no body of that size", path}), method, path);
+        }
+      }
+      if (upgrade && !authorized) {
+        keep_alive_ = false;
+        http_reply r = error_reply({pipeline::error_kind::unauthorized, "a valid token is required (Authorization: Bearer TOKEN, the login cookie, or ?token=)", "/ws"});
+        r.headers.emplace_back("WWW-Authenticate", "Bearer");
+        return write(std::move(r), method, path);
+      }
+      // A page on another site must not open our WebSocket in the user's browser (browsers send Origin).
+      if (upgrade && !h[http::field::origin].empty()) {
+        std::string origin(h[http::field::origin]);
+        const auto scheme = origin.find("://");
+        if (scheme != std::string::npos) origin = origin.substr(scheme + 3);
+        if (!beast::iequals(origin, h[http::field::host])) {
+          keep_alive_ = false;
+          return write(error_reply({pipeline::error_kind::unauthorized, "WebSocket from another origin (" + origin + ") refused", "/ws"}),
+                       method, path);
+        }
+      }
+      if (!upgrade && !is_public(method, path) && !authorized) {
         keep_alive_ = false;
         drain_ = true;
         http_reply r = error_reply({pipeline::error_kind::unauthorized, "a valid token is required (Authorization: Bearer TOKEN, or the login cookie)", path});
@@ -395,11 +427,15 @@ class http_session : public std::enable_shared_from_this<http_session> {
     const std::string method = in.method, path = in.path;
     if (!authorized) in.query["_public"] = "1";  // healthz without the token says only status and version
     auto self = shared_from_this();
-    api_.handle(std::move(in), [self, method, path](http_reply r) {
-      net::post(self->stream_.get_executor(), [self, r = std::move(r), method, path]() mutable {
-        self->write(std::move(r), method, path);
+    try {
+      api_.handle(std::move(in), [self, method, path](http_reply r) {
+        net::post(self->stream_.get_executor(), [self, r = std::move(r), method, path]() mutable {
+          self->write(std::move(r), method, path);
+        });
       });
-    });
+    } catch (const std::exception& e) {  // nothing may escape into the io_context: it would end the daemon
+      write(error_reply({pipeline::error_kind::internal, e.what(), path}), method, path);
+    }
   }
 
   void write(http_reply r, const std::string& method, const std::string& path) {
@@ -478,17 +514,23 @@ struct server::impl {
   explicit impl(daemon_settings s) : state(std::move(s)), routes(state) {}
   daemon_state state;
   api routes;
+  std::atomic<int> connections{0};  // before ioc: sessions destroyed with ioc still count down on it
   net::io_context ioc;
   std::optional<tcp::acceptor> acceptor;
   std::vector<std::thread> io_threads;
-  std::atomic<int> connections{0};
   unsigned short port = 0;
   std::once_flag stopped;
 
   void accept() {
     acceptor->async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
       if (ec == net::error::operation_aborted || !acceptor->is_open()) return;
-      if (!ec) {
+      if (ec) {  // EMFILE and friends: say so and retry shortly rather than spin
+        spdlog::warn("accept failed: {}; retrying in 100 ms", ec.message());
+        auto t = std::make_shared<net::steady_timer>(ioc, std::chrono::milliseconds(100));
+        t->async_wait([this, t](beast::error_code) { accept(); });
+        return;
+      }
+      {
         if (connections.fetch_add(1) >= state.settings.max_connections) {
           connections.fetch_sub(1);
           spdlog::warn("refusing a connection: {} open (max_connections)", state.settings.max_connections);
@@ -632,8 +674,11 @@ pipeline::result<long long> server::import_calibration(const dsp::calibration& c
 void server::run_until_signal() {
   net::io_context sig_ioc;
   net::signal_set signals(sig_ioc, SIGINT, SIGTERM);
-  signals.async_wait([](beast::error_code, int sig) { spdlog::info("signal {}: shutting down", sig); });
+  signals.async_wait([](beast::error_code, int sig) { spdlog::info("signal {}: shutting down (again to stop at once)", sig); });
   sig_ioc.run();
+  signals.clear();  // the default action again: a second Ctrl-C ends the process now
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
   stop();
 }
 

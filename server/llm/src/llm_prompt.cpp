@@ -314,6 +314,7 @@ void think_splitter::feed(std::string_view piece, const std::function<void(std::
 void think_splitter::finish(const std::function<void(std::string_view, std::string_view)>& emit) {
   if (!held_.empty()) emit(inside_ ? "thinking" : "answer", held_);
   held_.clear();
+  inside_ = false;  // the next pass starts outside a tag
 }
 
 }  // namespace llmaterial::llm

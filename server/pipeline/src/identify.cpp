@@ -59,8 +59,9 @@ result<knowledge_base> open_knowledge_base(const fs::path& path_in, std::unique_
   return kb;
 }
 
-result<rag::ingest_report> add_document(knowledge_base& kb, std::span<const std::byte> bytes, const std::string& name) {
-  auto r = kb.store.add_document(bytes, name, *kb.embedder);
+result<rag::ingest_report> add_document(knowledge_base& kb, std::span<const std::byte> bytes, const std::string& name,
+                                        const rag::ingest_progress& progress) {
+  auto r = kb.store.add_document(bytes, name, *kb.embedder, false, {}, progress);
   if (!r) return tl::unexpected(from_rag(r.error(), name));
   return std::move(*r);
 }

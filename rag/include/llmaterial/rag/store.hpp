@@ -9,6 +9,7 @@
 /// transaction, so a failing embedder leaves nothing behind either.
 /// Not thread-safe: one owner (the daemon runs it on one serial executor).
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <span>
@@ -71,6 +72,11 @@ struct reflection_target {
   static constexpr double z_tolerance = 2.5;  ///< spans farther than this many σ do not match
 };
 
+/// Where an ingest is: called with "parsing", "chunking", "embedding" (done = chunks embedded so
+/// far of total, after each batch) and "indexing" (the write transaction), in that order; done and
+/// total are 0 where they mean nothing. Called on the ingesting thread; may be empty.
+using ingest_progress = std::function<void(std::string_view stage, std::size_t done, std::size_t total)>;
+
 class knowledge_store {
  public:
   /// Opens or creates the store at `path` (":memory:" for tests), migrating the schema; sets WAL,
@@ -89,7 +95,8 @@ class knowledge_store {
   /// Errors: those of parse_document, mismatch (the store's embeddings come from another model or
   /// dimension: "store embeds with X (dim 512); reindex or use X"), backend, storage.
   result<ingest_report> add_document(std::span<const std::byte> bytes, const std::string& name, embedder& emb,
-                                     bool builtin = false, const chunk_options& options = {});
+                                     bool builtin = false, const chunk_options& options = {},
+                                     const ingest_progress& progress = {});
   /// Lists the stored documents in id order.
   result<std::vector<document_info>> list_documents() const;
   /// Removes a document with its chunks, FTS rows and embeddings (one transaction). Errors: not_found.

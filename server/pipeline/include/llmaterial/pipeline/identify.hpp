@@ -41,7 +41,8 @@ result<knowledge_base> open_knowledge_base(const std::filesystem::path& path, st
 
 /// Adds a document (parse, chunk, embed, one transaction). `name` is the file name shown in
 /// citations. Errors: invalid_document, mismatch, backend, storage.
-result<rag::ingest_report> add_document(knowledge_base& kb, std::span<const std::byte> bytes, const std::string& name);
+result<rag::ingest_report> add_document(knowledge_base& kb, std::span<const std::byte> bytes, const std::string& name,
+                                        const rag::ingest_progress& progress = {});
 
 /// The reasoner stage: turns a measurement and the retrieved hits (`rag` = whether they came from
 /// retrieval) into an identification. Must be callable from several threads at once.
