@@ -490,6 +490,17 @@ TEST_F(Daemon, AsyncIdentifyStreamsJobAndResultOverWebSocket) {
   EXPECT_EQ(ec, beast::websocket::error::closed) << ec.message();
 }
 
+TEST_F(Daemon, MetricsKeepClientChosenNamesOutOfTheirLabels) {
+  raw_exchange("FROBNICATE /random/path/123 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", std::chrono::milliseconds(500));
+  EXPECT_EQ(call("GET", "/healthz").status, 200);
+  auto m = call("GET", "/metrics");
+  ASSERT_EQ(m.status, 200);
+  EXPECT_EQ(m.raw.find("FROBNICATE"), std::string::npos);
+  EXPECT_EQ(m.raw.find("/random/path"), std::string::npos);
+  EXPECT_NE(m.raw.find(R"(method="other")"), std::string::npos) << m.raw.substr(0, 2000);
+  EXPECT_NE(m.raw.find(R"(route="/healthz")"), std::string::npos);
+}
+
 TEST_F(Daemon, WebSocketFromAnotherOriginIsRefused) {
   const std::string upgrade = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(srv->port()) +
                               "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"

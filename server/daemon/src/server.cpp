@@ -132,6 +132,22 @@ std::string route_label(const std::string& method, const std::string& path) {
   return method == "GET" || method == "HEAD" ? "static" : "other";
 }
 
+/// `s` with control characters as \xNN and at most 300 bytes: safe to write into a log line.
+std::string printable(std::string_view s) {
+  std::string out;
+  for (unsigned char c : s.substr(0, 300)) {
+    if (c < 0x20 || c == 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", c);
+      out += buf;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  if (s.size() > 300) out += "…";
+  return out;
+}
+
 // Without the token: the page and its files (they hold no data), the API description, the login,
 // and a health check that says only status and version.
 bool is_public(const std::string& method, const std::string& path) {
@@ -299,6 +315,7 @@ class http_session : public std::enable_shared_from_this<http_session> {
   }
 
   void on_header(beast::error_code ec, std::size_t n) {
+    started_ = std::chrono::steady_clock::now();  // a request's latency counts from its headers
     if (ec) return on_read(ec, n);
     stream_.expires_after(ms_of(s_.settings.request_timeout_s));
     const auto& h = parser_->get();
@@ -423,7 +440,6 @@ class http_session : public std::enable_shared_from_this<http_session> {
     in.content_type = std::string(req[http::field::content_type]);
     const bool authorized = api_.authorized(std::string(req[http::field::authorization]), std::string(req[http::field::cookie]));
     in.body = std::move(req.body());
-    started_ = std::chrono::steady_clock::now();
     const std::string method = in.method, path = in.path;
     if (!authorized) in.query["_public"] = "1";  // healthz without the token says only status and version
     auto self = shared_from_this();
@@ -452,10 +468,13 @@ class http_session : public std::enable_shared_from_this<http_session> {
       res->content_length(n);
     }
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started_).count();
-    spdlog::info("{} {} {} {} {:.1f}ms", method, path, r.status, res->body().size(), ms);
+    // A client chooses the method and the path: control characters are escaped in the log (no
+    // forged lines) and the metrics see only known methods and route patterns (bounded labels).
+    spdlog::info("{} {} {} {} {:.1f}ms", printable(method), printable(path), r.status, res->body().size(), ms);
     const std::string route = route_label(method, path);
+    static const std::set<std::string> known_methods = {"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PATCH"};
     s_.metrics.counter("llmaterial_http_requests_total", "HTTP requests by route and status", {"method", "route", "status"})
-        .with({method, route, std::to_string(r.status)})
+        .with({known_methods.count(method) ? method : std::string("other"), route, std::to_string(r.status)})
         .inc();
     s_.metrics.histogram("llmaterial_http_request_duration_ms", "HTTP request latency", default_latency_buckets_ms(), {"route"})
         .with({route})
