@@ -34,6 +34,13 @@ int exit_code(error_kind kind) noexcept {
 
 int fail_with(const pipeline::error& e) { return fail_line(e.text(), exit_code(e.kind)); }
 
+std::string fmt(double v, int prec) {
+  std::ostringstream os;
+  os << std::setprecision(prec) << v;
+  return os.str();
+}
+
+
 void add_capture_options(CLI::App* cmd, capture_cli& o, bool with_capture_arg) {
   if (with_capture_arg) cmd->add_option("CAPTURE", o.capture, "DCA1000 capture (.bin; X_Raw_0.bin pulls in X_Raw_1.bin, ...)")->required();
   cmd->add_option("--cfg", o.cfg, "TI mmWave SDK radar .cfg the capture was recorded with")->required();

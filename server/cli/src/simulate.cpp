@@ -33,12 +33,6 @@ tl::expected<write_options, std::string> make_write_options(const std::string& l
   return w;
 }
 
-std::string fmt(double v, int prec) {
-  std::ostringstream os;
-  os << std::setprecision(prec) << v;
-  return os.str();
-}
-
 void add_simulate_options(CLI::App* cmd, simulate_cli& o) {
   auto* scene = cmd->add_option("--scene", o.scene, "scene JSON (see docs/simulator.md)");
   auto* preset = cmd->add_option("--preset", o.preset, "built-in scene: paper, thick or calibration");

@@ -420,15 +420,7 @@ class http_session : public std::enable_shared_from_this<http_session> {
         keep_alive_ = false;
         return write(error_reply({pipeline::error_kind::not_found, "WebSocket is served at /ws", path}), "GET", path);
       }
-      // Browsers cannot set headers on a WebSocket: the cookie, or ?token=, also count.
-      const bool ok = api_.authorized(std::string(req[http::field::authorization]), std::string(req[http::field::cookie])) ||
-                      (q.count("token") && api_.authorized("Bearer " + q["token"], ""));
-      if (!ok) {
-        keep_alive_ = false;
-        http_reply r = error_reply({pipeline::error_kind::unauthorized, "a valid token is required (Authorization: Bearer TOKEN, the login cookie, or ?token=)", "/ws"});
-        r.headers.emplace_back("WWW-Authenticate", "Bearer");
-        return write(std::move(r), "GET", path);
-      }
+      // The token (header, cookie or ?token=) and the Origin were checked with the headers (on_header).
       spdlog::info("GET /ws 101");
       std::make_shared<ws_session>(stream_.release_socket(), s_, connections_)->run(std::move(req));
       return;
