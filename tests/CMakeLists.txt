@@ -51,3 +51,10 @@ if(DAEMON_UNIT_SOURCES)
   target_link_libraries(daemon_unit_tests PRIVATE llmaterial_daemon GTest::gtest GTest::gtest_main)
   gtest_discover_tests(daemon_unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 endif()
+
+# Browser tests (tests/browser): the dashboard in Debian's chromium, driven by playwright-core,
+# against the real daemon and a stand-alone fake Ollama (the fake_ollama double as a process).
+if(TARGET llmaterial_test_doubles)
+  add_executable(fake_llm_server ${CMAKE_CURRENT_SOURCE_DIR}/browser/fake_llm_server.cpp)
+  target_link_libraries(fake_llm_server PRIVATE llmaterial_test_doubles)
+endif()

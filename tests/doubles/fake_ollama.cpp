@@ -56,6 +56,10 @@ void fake_ollama::set_default_chat(ollama_chat_script s) {
   std::lock_guard lock(mu_);
   default_ = std::move(s);
 }
+void fake_ollama::set_chat_responder(chat_responder f) {
+  std::lock_guard lock(mu_);
+  responder_ = std::move(f);
+}
 void fake_ollama::set_models(std::vector<std::string> models) {
   std::lock_guard lock(mu_);
   models_ = std::move(models);
@@ -153,15 +157,20 @@ void fake_ollama::chat(const recorded_request& r, response_writer& w) {
   const bool think = j.contains("think") && j["think"].is_boolean() && j["think"].get<bool>();
   ollama_chat_script s;
   {
-    std::lock_guard lock(mu_);
+    std::unique_lock lock(mu_);
     // Checked before a script is taken: the rejected request must not consume the reply.
     if (think && !thinking_capable_) {
+      lock.unlock();
       w.send(400, "application/json; charset=utf-8", error_json("\"" + model + "\" does not support thinking"));
       return;
     }
+    std::optional<ollama_chat_script> computed;
+    if (queue_.empty() && responder_) computed = responder_(r);
     if (!queue_.empty()) {
       s = std::move(queue_.front());
       queue_.pop_front();
+    } else if (computed) {
+      s = std::move(*computed);
     } else if (default_) {
       s = *default_;
     } else {

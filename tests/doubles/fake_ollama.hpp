@@ -8,6 +8,7 @@
 /// scripted per test (a FIFO, then a default). Thread-safe.
 #include <chrono>
 #include <deque>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -40,6 +41,10 @@ class fake_ollama {
   void push_chat(ollama_chat_script s);
   /// The reply when the queue is empty (default: a 500 saying nothing was scripted).
   void set_default_chat(ollama_chat_script s);
+  /// Consulted when the queue is empty, before the default: a reply computed from the request
+  /// (e.g. one that cites the chunk ids the prompt offered). Returning nullopt falls through.
+  using chat_responder = std::function<std::optional<ollama_chat_script>(const recorded_request&)>;
+  void set_chat_responder(chat_responder f);
   /// Installed models (default {"qwen3:8b", "nomic-embed-text:latest"}); others get 404.
   void set_models(std::vector<std::string> models);
   /// Whether chat models accept `think: true` (default true); false answers 400 like Ollama.
@@ -67,6 +72,7 @@ class fake_ollama {
   mutable std::mutex mu_;
   std::deque<ollama_chat_script> queue_;
   std::optional<ollama_chat_script> default_;
+  chat_responder responder_;
   std::vector<std::string> models_{"qwen3:8b", "nomic-embed-text:latest"};
   bool thinking_capable_ = true;
   int tags_status_ = 200;
