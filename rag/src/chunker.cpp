@@ -450,6 +450,15 @@ std::string tail_sentences(std::string_view text, std::size_t max_chars) {
 
 }  // namespace
 
+int page_at(int page_start, std::span<const page_mark> marks, std::size_t offset) noexcept {
+  int page = page_start;
+  for (const page_mark& m : marks) {
+    if (m.offset > offset) break;
+    page = m.page;
+  }
+  return page;
+}
+
 std::vector<chunk> chunk_document(const parsed_document& doc, const chunk_options& options) {
   const std::size_t max_chars = std::max<std::size_t>(options.max_chars, 64);
   const std::size_t target = std::clamp<std::size_t>(options.target_chars, 1, max_chars);
@@ -458,13 +467,19 @@ std::vector<chunk> chunk_document(const parsed_document& doc, const chunk_option
   std::vector<section> sections = reader.finish();
 
   std::vector<chunk> chunks;
-  auto emit = [&](const section& s, const std::string& prefix, const std::string& body, int ps, int pe) {
+  // `marks` hold offsets into `body`; the chunk's text is prefix + body.
+  auto emit = [&](const section& s, const std::string& prefix, const std::string& body, int ps, int pe,
+                  const std::vector<page_mark>& marks) {
     chunk c;
     c.ordinal = int(chunks.size());
     c.page_start = ps;
     c.page_end = pe;
     c.heading_path = s.heading_path;
     c.text = prefix + body;
+    for (page_mark m : marks) {
+      m.offset += std::uint32_t(prefix.size());
+      c.page_marks.push_back(m);
+    }
     chunks.push_back(std::move(c));
   };
 
@@ -477,7 +492,7 @@ std::vector<chunk> chunk_document(const parsed_document& doc, const chunk_option
       // A heading without body: it lives on in its sub-sections' paths; a leaf one becomes a chunk of
       // its own so no text of the document is lost.
       const bool has_children = si + 1 < sections.size() && sections[si + 1].level > s.level;
-      if (!has_children && !prefix.empty()) emit(s, "", prefix, s.heading_page, s.heading_page);
+      if (!has_children && !prefix.empty()) emit(s, "", prefix, s.heading_page, s.heading_page, {});
       continue;
     }
     if (!prefix.empty()) prefix += "\n\n";
@@ -488,28 +503,34 @@ std::vector<chunk> chunk_document(const parsed_document& doc, const chunk_option
     std::vector<piece> pieces;
     for (const block& b : s.blocks) cut_block(b, piece_limit, pieces);
 
+    // Pieces never span pages (blocks end at a page break), so a chunk's pages are those of its
+    // pieces, in order: a mark is set wherever the next piece is on another page than the text so far.
     std::string body;
-    int ps = 0, pe = 0;
+    std::vector<page_mark> marks;
+    int ps = 0, pe = 0, page = 0;  // page: that of the end of `body` (0 = empty)
     const piece* last = nullptr;
     for (const piece& p : pieces) {
       const std::size_t sep = body.empty() ? 0 : (p.continues ? 1 : 2);
       if (!body.empty() && (prefix.size() + body.size() >= target || prefix.size() + body.size() + sep + p.text.size() > max_chars)) {
-        emit(s, prefix, body, ps, pe);
+        emit(s, prefix, body, ps, pe, marks);
         std::string carry;
         if (overlap > 0 && last && last->kind == block_kind::paragraph) {
           carry = tail_sentences(last->text, overlap);
           if (carry.size() * 2 > body.size()) carry.clear();  // would repeat most of the chunk
         }
         body = carry;
-        ps = pe = carry.empty() ? 0 : last->page_end;
+        marks.clear();
+        ps = pe = page = carry.empty() ? 0 : last->page_end;
       }
       if (!body.empty()) body += p.continues ? " " : "\n\n";
+      if (page != 0 && p.page_start != page) marks.push_back({std::uint32_t(body.size()), p.page_start});
       body += p.text;
+      page = p.page_end;
       ps = ps == 0 ? p.page_start : std::min(ps, p.page_start);
       pe = std::max(pe, p.page_end);
       last = &p;
     }
-    if (!body.empty()) emit(s, prefix, body, ps, pe);
+    if (!body.empty()) emit(s, prefix, body, ps, pe, marks);
   }
   return chunks;
 }

@@ -32,6 +32,8 @@ struct folded {
     const std::size_t ob = src[b], oe = e < src.size() ? src[e] : original.size();
     return original.substr(ob, oe > ob ? oe - ob : 0);
   }
+  // The byte of the original text that plain[b] came from.
+  std::size_t origin(std::size_t b) const { return src[std::min(b, plain.size())]; }
 };
 
 struct fold_rule {
@@ -754,6 +756,7 @@ void parse_table(const folded& f, const std::vector<std::pair<std::size_t, std::
     if (fact.category == "metal" && !fact.eps && !fact.apparent && !fact.wall_mm) fact.conductor = true;
     fact.uncertain = any_recall;
     fact.evidence = shorten(f.quote(lines[k].first, lines[k].second), 300);
+    fact.offset = f.origin(lines[k].first);
     if (fact.has_dielectric_value() || fact.conductor || fact.wall_mm || !fact.category.empty())
       out.push_back(std::move(fact));
   }
@@ -1072,6 +1075,7 @@ void parse_sentence(const folded& f, sentence s, const std::string& context_cate
   proto.uncertain = marks_uncertain(sent_lower);
   proto.thin_wall_example = names_a_wall(sent_lower);
   proto.evidence = shorten(f.quote(s.begin, s.end), 300);
+  proto.offset = f.origin(s.begin);
 
   // Category stated for the subject in the same sentence: "X is a ceramic", ", a ceramic,".
   std::string sentence_category;

@@ -49,6 +49,7 @@ struct material_fact {
 
   std::size_t hit = 0;    ///< index of the hit (chunk) it came from
   std::string evidence;   ///< the row or sentence, cleaned and shortened
+  std::size_t offset = 0; ///< byte offset of that row or sentence in the chunk's text (for its page)
 
   bool has_dielectric_value() const { return eps || apparent || rho; }
   bool is_container() const { return wall_mm.has_value() && !thin_wall_example; }

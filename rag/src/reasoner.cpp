@@ -936,10 +936,8 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
     citation c;
     c.document = ch.document;
     c.chunk_id = ch.id;
-    const bool pdf = ch.document.size() >= 4 &&
-                     (ch.document.compare(ch.document.size() - 4, 4, ".pdf") == 0 ||
-                      ch.document.compare(ch.document.size() - 4, 4, ".PDF") == 0);
-    if (pdf) c.page = ch.page_start;
+    long long evidence_at = -1;  // where in the chunk the first fact used is stated
+
     // The passage: the heading path and the rows/sentences used from this chunk.
     std::vector<std::string> used;
     for (std::size_t fi = 0; fi < facts.size() && used.size() < 4; ++fi) {
@@ -948,8 +946,13 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
       bool relevant = std::any_of(conts.begin(), conts.end(), [&](const container_model& cm) { return cm.fact == fi; });
       for (const auto& e : id.candidates)
         if (!f.is_container() && detail::material_key(e.material) == f.key) relevant = true;
-      if (relevant) used.push_back(f.evidence);
+      if (relevant) {
+        used.push_back(f.evidence);
+        if (evidence_at < 0) evidence_at = static_cast<long long>(f.offset);
+      }
     }
+    // The page of the sentence quoted: that of the first fact used, else of the matched passage.
+    if (ch.paged) c.page = evidence_at >= 0 ? page_at(ch.page_start, ch.page_marks, std::size_t(evidence_at)) : hits[h].passage.page;
     std::string text;
     if (used.empty()) {
       text = shorten_utf8(ch.text, 600);  // the chunk already starts with its heading path

@@ -133,6 +133,7 @@ result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& e
       if (keep[i]) top.push_back(std::move(fused[i]));
     fused = std::move(top);
   }
+  if (auto r = store.mark_passages(query, fused); !r) return tl::unexpected(r.error());
   return fused;
 }
 

@@ -1,9 +1,11 @@
 // The SQLite knowledge store (store.hpp).
 //
-// Schema (v2; `PRAGMA user_version` holds the version, migrations below run in one transaction each):
+// Schema (v3; `PRAGMA user_version` holds the version, migrations below run in one transaction each):
 //   meta(key PRIMARY KEY, value)            embedding_model, embedding_dim, created_utc
 //   documents(id, name UNIQUE, title, format, content_hash, bytes, pages, chunks, builtin, added_utc)
-//   chunks(id, document_id → documents ON DELETE CASCADE, ordinal, page_start, page_end, heading_path, text)
+//   chunks(id, document_id → documents ON DELETE CASCADE, ordinal, page_start, page_end, heading_path, text,
+//          page_marks)   page_marks (v3): "offset:page offset:page …", where the text moves on to
+//          another page; '' = all on page_start (so chunks stored before v3 cite their first page)
 //   chunk_fts  FTS5, *external content* (content='chunks', content_rowid='id'), tokenizer
 //              "porter unicode61 remove_diacritics 2"; kept in step by triggers on chunks, so the text
 //              is stored once and a deleted chunk leaves no FTS row ('delete' command with old text)
@@ -28,6 +30,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -43,6 +46,7 @@
 
 #include "llmaterial/rag/store.hpp"
 #include "fact_index.hpp"
+#include "passage.hpp"
 #include "text_util.hpp"
 
 namespace llmaterial::rag {
@@ -51,7 +55,7 @@ static_assert(std::endian::native == std::endian::little, "embedding BLOBs are s
 
 namespace {
 
-constexpr int k_schema_version = 2;
+constexpr int k_schema_version = 3;
 constexpr std::size_t k_embed_batch = 64;
 
 struct migration {
@@ -109,6 +113,9 @@ CREATE TABLE chunk_facts(
   gamma_lo REAL NOT NULL,
   gamma_hi REAL NOT NULL);
 CREATE INDEX chunk_facts_by_chunk ON chunk_facts(chunk_id);
+)sql"},
+    {3, R"sql(
+ALTER TABLE chunks ADD COLUMN page_marks TEXT NOT NULL DEFAULT '';
 )sql"},
 };
 
@@ -232,7 +239,35 @@ scan_fn pick_scan() noexcept {
 std::string describe(const std::string& model, int dim) { return model + " (dim " + std::to_string(dim) + ")"; }
 
 constexpr const char* k_chunk_columns =
-    "c.id, c.document_id, d.name, c.ordinal, c.page_start, c.page_end, c.heading_path, c.text";
+    "c.id, c.document_id, d.name, c.ordinal, c.page_start, c.page_end, c.heading_path, c.text, c.page_marks, d.format";
+constexpr int k_chunk_column_count = 10;
+
+std::string encode_page_marks(std::span<const page_mark> marks) {
+  std::string s;
+  for (const page_mark& m : marks) s += (s.empty() ? "" : " ") + std::to_string(m.offset) + ":" + std::to_string(m.page);
+  return s;
+}
+
+// Written by encode_page_marks only; anything unreadable (or out of order) is dropped, which
+// degrades a citation to the chunk's first page, never to a wrong one past the text.
+std::vector<page_mark> decode_page_marks(std::string_view s, std::size_t text_size) {
+  std::vector<page_mark> out;
+  while (!s.empty()) {
+    const std::size_t sp = s.find(' ');
+    const std::string_view item = s.substr(0, sp);
+    s = sp == std::string_view::npos ? std::string_view() : s.substr(sp + 1);
+    const std::size_t colon = item.find(':');
+    if (colon == std::string_view::npos) return {};
+    unsigned long long off = 0;
+    long page = 0;
+    const auto r1 = std::from_chars(item.data(), item.data() + colon, off);
+    const auto r2 = std::from_chars(item.data() + colon + 1, item.data() + item.size(), page);
+    if (r1.ec != std::errc() || r2.ec != std::errc() || off > text_size || page < 1) return {};
+    if (!out.empty() && off < out.back().offset) return {};
+    out.push_back({std::uint32_t(off), int(page)});
+  }
+  return out;
+}
 
 stored_chunk read_chunk(const stmt& s, int first = 0) {
   stored_chunk c;
@@ -244,6 +279,8 @@ stored_chunk read_chunk(const stmt& s, int first = 0) {
   c.page_end = s.i32(first + 5);
   c.heading_path = s.text(first + 6);
   c.text = s.text(first + 7);
+  c.page_marks = decode_page_marks(s.text(first + 8), c.text.size());
+  c.paged = s.text(first + 9) == "pdf";
   return c;
 }
 
@@ -823,14 +860,16 @@ result<ingest_report> knowledge_store::add_document(std::span<const std::byte> b
     info.id = sqlite3_last_insert_rowid(m.db.get());
   }
   auto ins_chunk = m.prepare(
-      "INSERT INTO chunks(document_id, ordinal, page_start, page_end, heading_path, text) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+      "INSERT INTO chunks(document_id, ordinal, page_start, page_end, heading_path, text, page_marks) "
+      "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)");
   if (!ins_chunk) return tl::unexpected(ins_chunk.error());
   auto ins_emb = m.prepare("INSERT INTO embeddings(chunk_id, model, dim, vector) VALUES (?1, ?2, ?3, ?4)");
   if (!ins_emb) return tl::unexpected(ins_emb.error());
   for (std::size_t i = 0; i < chunks.size(); ++i) {
     const chunk& c = chunks[i];
     ins_chunk->bind(1, info.id).bind(2, c.ordinal).bind(3, c.page_start).bind(4, c.page_end);
-    ins_chunk->bind(5, std::string_view(c.heading_path)).bind(6, std::string_view(c.text));
+    const std::string marks = encode_page_marks(c.page_marks);
+    ins_chunk->bind(5, std::string_view(c.heading_path)).bind(6, std::string_view(c.text)).bind(7, std::string_view(marks));
     if (const int rc = ins_chunk->step(); rc != SQLITE_DONE) return m.fail_sql_u("inserting a chunk", rc);
     const long long chunk_id = sqlite3_last_insert_rowid(m.db.get());
     ins_chunk->reset();
@@ -907,16 +946,10 @@ std::string quote(std::string_view w) {
   return "\"" + std::string(w) + "\"";
 }
 
-}  // namespace
-
-result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, int k) const {
-  if (k <= 0) return fail(error_kind::invalid_argument, "search_bm25: k must be at least 1 (got " + std::to_string(k) + ")");
-  impl& m = *impl_;
-  const impl::read_scope scope(m);
-  m.notice_other_writers();  // the chunk count that sizes the BM25 budget
-  // User text → an FTS5 query that cannot be a syntax error: each word double-quoted (so AND, NEAR,
-  // *, ^, :, - and quotes are plain text), OR-ed; stop words dropped unless nothing else remains.
-  std::string buf;
+// User text → the words of an FTS5 query that cannot be a syntax error (each is double-quoted, so
+// AND, NEAR, *, ^, :, - and quotes are plain text, and OR-ed); stop words dropped unless nothing
+// else remains; at most 64. The views point into `buf`.
+std::vector<std::string_view> fts_words(const std::string& query, std::string& buf) {
   std::vector<std::pair<std::uint32_t, std::uint32_t>> spans;
   detail::tokenize_lower(query, buf, spans);
   std::vector<std::string_view> words, stops;
@@ -927,6 +960,27 @@ result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, 
   }
   if (words.empty()) words = stops;
   if (words.size() > 64) words.resize(64);
+  return words;
+}
+
+std::string or_query(std::span<const std::string_view> words) {
+  std::string q;
+  for (std::string_view w : words) {
+    if (!q.empty()) q += " OR ";
+    q += quote(w);
+  }
+  return q;
+}
+
+}  // namespace
+
+result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, int k) const {
+  if (k <= 0) return fail(error_kind::invalid_argument, "search_bm25: k must be at least 1 (got " + std::to_string(k) + ")");
+  impl& m = *impl_;
+  const impl::read_scope scope(m);
+  m.notice_other_writers();  // the chunk count that sizes the BM25 budget
+  std::string buf;
+  std::vector<std::string_view> words = fts_words(query, buf);
   std::vector<hit> out;
   if (words.empty()) return out;
 
@@ -959,11 +1013,7 @@ result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, 
     }
     words = std::move(kept);
   }
-  std::string q;
-  for (std::string_view w : words) {
-    if (!q.empty()) q += " OR ";
-    q += quote(w);
-  }
+  const std::string q = or_query(words);
   // The inner LIMIT caps the rows bm25() is computed for (only reached when even the rarest term
   // matches more than the budget: then its first matches by chunk id are ranked).
   static const std::string sql =
@@ -978,13 +1028,40 @@ result<std::vector<hit>> knowledge_store::search_bm25(const std::string& query, 
   while ((rc = s->step()) == SQLITE_ROW) {
     hit h;
     h.chunk = read_chunk(*s);
-    h.bm25 = s->f64(8);
+    h.bm25 = s->f64(k_chunk_column_count);
     h.bm25_rank = int(out.size()) + 1;
     h.score = -*h.bm25;
     out.push_back(std::move(h));
   }
   if (rc != SQLITE_DONE) return m.fail_sql_u("full-text search", rc);
   return out;
+}
+
+result<void> knowledge_store::mark_passages(const std::string& query, std::span<hit> hits, std::size_t width) const {
+  impl& m = *impl_;
+  const impl::read_scope scope(m);
+  std::string buf;
+  const std::vector<std::string_view> words = fts_words(query, buf);
+  const std::string q = or_query(words);
+  // highlight() re-tokenises only the one row the rowid names: a few microseconds a hit. Every
+  // term is kept (the BM25 budget is about ranking many rows, not marking one).
+  static const std::string sql = std::string("SELECT highlight(chunk_fts, 0, char(") + std::to_string(int(detail::k_mark_open)) +
+                                 "), char(" + std::to_string(int(detail::k_mark_close)) +
+                                 ")) FROM chunk_fts WHERE chunk_fts MATCH ?1 AND rowid = ?2";
+  for (hit& h : hits) {
+    std::string marked;
+    if (!q.empty()) {
+      auto s = m.prepare(sql.c_str());
+      if (!s) return tl::unexpected(s.error());
+      s->bind(1, std::string_view(q)).bind(2, h.chunk.id);
+      const int rc = s->step();
+      if (rc == SQLITE_ROW) marked = s->text(0);
+      s->reset();
+      if (rc != SQLITE_ROW && rc != SQLITE_DONE) return m.fail_sql_u("marking the matched passage", rc);
+    }
+    h.passage = detail::passage_of(h.chunk, marked, width);
+  }
+  return {};
 }
 
 result<std::vector<hit>> knowledge_store::search_vector(std::span<const float> query_vector, int k) const {

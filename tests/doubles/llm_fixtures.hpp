@@ -36,6 +36,9 @@ inline rag::hit make_hit(long long id, const std::string& doc, int page, const s
   h.chunk.document = doc;
   h.chunk.page_start = h.chunk.page_end = page;
   h.chunk.text = text;
+  h.chunk.paged = doc.size() > 4 && doc.compare(doc.size() - 4, 4, ".pdf") == 0;  // as the store says for PDFs
+  h.passage.page = page;
+  h.passage.text = text;
   h.score = score;
   return h;
 }

@@ -128,17 +128,12 @@ int run_kb(const std::vector<CLI::App*>& cmds, const kb_command_cli& o) {
     json out = json::array();
     for (const auto& h : *hits) {
       if (o.json) {
-        out.push_back({{"chunk_id", h.chunk.id}, {"document", h.chunk.document}, {"page", h.chunk.page_start},
-                       {"score", h.score}, {"bm25_rank", h.bm25_rank ? json(*h.bm25_rank) : json(nullptr)},
-                       {"vector_rank", h.vector_rank ? json(*h.vector_rank) : json(nullptr)},
-                       {"fact_rank", h.fact_rank ? json(*h.fact_rank) : json(nullptr)},
-                       {"fact_material", h.fact_rank ? json(h.fact_material) : json(nullptr)},
-                       {"snippet", pipeline::matching_passage(h.chunk.text, o.query)}, {"text", h.chunk.text}});
+        out.push_back(pipeline::hit_to_json(h, true));
       } else {
-        std::cout << "[chunk " << h.chunk.id << "] " << h.chunk.document << " p." << h.chunk.page_start << "  score "
+        std::cout << "[chunk " << h.chunk.id << "] " << h.chunk.document << " p." << h.passage.page << "  score "
                   << std::setprecision(3) << h.score;
         if (h.fact_rank) std::cout << "  (fact #" << *h.fact_rank << ": " << h.fact_material << ")";
-        std::cout << "\n    " << shorten(pipeline::matching_passage(h.chunk.text, o.query, 200), 400) << "\n";
+        std::cout << "\n    " << shorten(h.passage.text, 400) << "\n";
       }
     }
     if (o.json) std::cout << out.dump(2) << "\n";

@@ -784,14 +784,7 @@ void api::handle(http_in in, reply_fn reply) {
       auto hits = rag::hybrid_search(s.kb->store, *s.kb->embedder, q, target, ro);
       if (!hits) return error_reply(pipeline::from_rag(hits.error()));
       json list = json::array();
-      for (const auto& h : *hits) {
-        auto opt = [](const std::optional<int>& v) { return v ? json(*v) : json(nullptr); };
-        list.push_back({{"document", h.chunk.document}, {"chunk_id", h.chunk.id}, {"page_start", h.chunk.page_start},
-                        {"page_end", h.chunk.page_end}, {"heading", h.chunk.heading_path}, {"snippet", pipeline::matching_passage(h.chunk.text, q)},
-                        {"text", h.chunk.text}, {"score", h.score}, {"bm25_rank", opt(h.bm25_rank)},
-                        {"vector_rank", opt(h.vector_rank)}, {"fact_rank", opt(h.fact_rank)},
-                        {"fact_material", h.fact_material.empty() ? json(nullptr) : json(h.fact_material)}});
-      }
+      for (const auto& h : *hits) list.push_back(pipeline::hit_to_json(h, true));
       return json_reply(200, {{"hits", list}, {"query", q}});
     });
   }

@@ -30,13 +30,6 @@ constexpr std::size_t citation_text_chars = 500;
 
 bool blank(const std::string& s) { return s.find_first_not_of(" \t\r\n") == std::string::npos; }
 
-bool is_pdf(const std::string& name) {
-  if (name.size() < 4) return false;
-  std::string ext = name.substr(name.size() - 4);
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  return ext == ".pdf";
-}
-
 std::string shorten_text(const std::string& s, std::size_t n) {
   if (s.size() <= n) return s;
   std::size_t cut = s.rfind(' ', n);
@@ -59,7 +52,8 @@ void resolve_citations(rag::identification& id, std::span<const rag::hit> hits) 
     const auto it = std::find_if(hits.begin(), hits.end(), [&](const rag::hit& h) { return h.chunk.id == c.chunk_id; });
     if (it == hits.end()) continue;  // identification_from_answer only keeps allowed ids
     c.document = it->chunk.document;
-    if (is_pdf(it->chunk.document)) c.page = it->chunk.page_start;
+    // The page of the passage that matched the query: where the sentence the model read is.
+    if (it->chunk.paged) c.page = it->passage.page;
     c.text = shorten_text(it->chunk.text, citation_text_chars);
   }
 }

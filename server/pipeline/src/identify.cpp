@@ -107,79 +107,27 @@ json identification_to_json(const identification_result& r) {
   j["query"] = r.query;
   // What reached the reasoner and from which list: the evidence trail behind the citations.
   json retrieved = json::array();
-  for (const auto& h : r.hits) {
-    json e = {{"chunk_id", h.chunk.id}, {"document", h.chunk.document}, {"score", h.score}};
-    e["page"] = h.chunk.page_start;
-    if (h.bm25_rank) e["bm25_rank"] = *h.bm25_rank;
-    if (h.vector_rank) e["vector_rank"] = *h.vector_rank;
-    if (h.fact_rank) {
-      e["fact_rank"] = *h.fact_rank;
-      e["fact_material"] = h.fact_material;
-    }
-    retrieved.push_back(std::move(e));
-  }
+  for (const auto& h : r.hits) retrieved.push_back(hit_to_json(h, false));
   j["retrieved"] = std::move(retrieved);
   return j;
 }
 
-std::string matching_passage(std::string_view text, std::string_view query, std::size_t width) {
-  auto lower = [](std::string_view s) {
-    std::string o(s);
-    for (auto& ch : o) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-    return o;
-  };
-  auto is_word = [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || (static_cast<unsigned char>(ch) & 0x80); };
-  std::vector<std::string> words;
-  const std::string q = lower(query);
-  for (std::size_t i = 0; i < q.size();) {
-    while (i < q.size() && !is_word(q[i])) ++i;
-    std::size_t j = i;
-    while (j < q.size() && is_word(q[j])) ++j;
-    if (j - i >= 3 && std::find(words.begin(), words.end(), q.substr(i, j - i)) == words.end()) words.push_back(q.substr(i, j - i));
-    i = j;
-  }
-  const std::string lt = lower(text);
-  // Word starts of every query word in the text.
-  std::vector<std::pair<std::size_t, std::size_t>> hits;  // (position, word index)
-  for (std::size_t w = 0; w < words.size(); ++w) {
-    for (std::size_t pos = lt.find(words[w]); pos != std::string::npos; pos = lt.find(words[w], pos + 1)) {
-      if (pos > 0 && is_word(lt[pos - 1])) continue;
-      hits.emplace_back(pos, w);
-    }
-  }
-  std::sort(hits.begin(), hits.end());
-  std::size_t best_start = 0;
-  std::size_t best_count = 0;
-  for (std::size_t i = 0; i < hits.size(); ++i) {
-    std::vector<bool> seen(words.size());
-    std::size_t distinct = 0;
-    for (std::size_t k = i; k < hits.size() && hits[k].first < hits[i].first + width; ++k)
-      if (!seen[hits[k].second]) seen[hits[k].second] = true, ++distinct;
-    if (distinct > best_count) best_count = distinct, best_start = hits[i].first;
-  }
-  std::size_t start = best_count ? (best_start > width / 4 ? best_start - width / 4 : 0) : 0;
-  while (start > 0 && (static_cast<unsigned char>(text[start]) & 0xC0) == 0x80) --start;  // UTF-8 boundary
-  std::size_t end = std::min(text.size(), start + width);
-  while (end < text.size() && (static_cast<unsigned char>(text[end]) & 0xC0) == 0x80) ++end;
-  std::string out = start > 0 ? "…" : "";
-  for (std::size_t i = start; i < end;) {
-    std::size_t len = 0;
-    if (i == 0 || !is_word(lt[i - 1])) {
-      for (const auto& w : words)
-        if (lt.compare(i, w.size(), w) == 0) len = std::max(len, w.size());
-    }
-    if (len) {
-      std::size_t j = i + len;
-      while (j < end && is_word(lt[j])) ++j;  // mark the whole word ("reflect" → **reflection**)
-      out += "**" + std::string(text.substr(i, j - i)) + "**";
-      i = j;
-    } else {
-      out += text[i] == '\n' ? ' ' : text[i];
-      ++i;
-    }
-  }
-  if (end < text.size()) out += "…";
-  return out;
+json hit_to_json(const rag::hit& h, bool with_text) {
+  const auto opt = [](const std::optional<int>& v) { return v ? json(*v) : json(nullptr); };
+  json e = {{"document", h.chunk.document},
+            {"chunk_id", h.chunk.id},
+            {"page", h.passage.page},
+            {"page_start", h.chunk.page_start},
+            {"page_end", h.chunk.page_end},
+            {"heading", h.chunk.heading_path},
+            {"snippet", h.passage.text},
+            {"score", h.score},
+            {"bm25_rank", opt(h.bm25_rank)},
+            {"vector_rank", opt(h.vector_rank)},
+            {"fact_rank", opt(h.fact_rank)},
+            {"fact_material", h.fact_rank ? json(h.fact_material) : json(nullptr)}};
+  if (with_text) e["text"] = h.chunk.text;
+  return e;
 }
 
 std::string format_identification(const identification_result& r) {

@@ -287,6 +287,56 @@ TEST(Chunker, PdfPagesAreRecordedAndNumberedHeadingsRecognised) {
   EXPECT_EQ(chunks[3].page_end, 4);
 }
 
+TEST(Chunker, PageMarksSayWhereTheTextMovesToTheNextPage) {
+  parsed_document d;
+  d.format = document_format::pdf;
+  d.pages.push_back({3, "2 Ceramics\n\nPorcelain spans five to seven."});
+  d.pages.push_back({4, "Stoneware is similar."});
+  d.pages.push_back({6, "Earthenware is porous."});
+  const auto chunks = chunk_document(d);
+  ASSERT_EQ(chunks.size(), 1u);
+  const chunk& c = chunks[0];
+  EXPECT_EQ(c.page_start, 3);
+  EXPECT_EQ(c.page_end, 6);
+  ASSERT_EQ(c.page_marks.size(), 2u);
+  const std::size_t stoneware = c.text.find("Stoneware"), earthenware = c.text.find("Earthenware");
+  ASSERT_NE(stoneware, std::string::npos);
+  EXPECT_EQ(c.page_marks[0].offset, stoneware);
+  EXPECT_EQ(c.page_marks[0].page, 4);
+  EXPECT_EQ(c.page_marks[1].offset, earthenware);
+  EXPECT_EQ(c.page_marks[1].page, 6);
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, 0), 3);  // the heading path
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, c.text.find("Porcelain")), 3);
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, stoneware - 1), 3);
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, stoneware), 4);
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, earthenware + 3), 6);
+  EXPECT_EQ(page_at(c.page_start, c.page_marks, c.text.size() + 100), 6);
+
+  // One page: no marks. And a chunk that starts with overlap from the page before starts there.
+  EXPECT_TRUE(chunk_document(markdown("# A\n\nOne page only.")).front().page_marks.empty());
+  parsed_document long_doc;
+  long_doc.format = document_format::pdf;
+  std::string p1, p2;
+  for (int i = 0; i < 30; ++i) p1 += sentence(i) + " ";
+  for (int i = 30; i < 40; ++i) p2 += sentence(i) + " ";
+  long_doc.pages.push_back({1, p1});
+  long_doc.pages.push_back({2, p2});
+  const auto parts = chunk_document(long_doc);
+  ASSERT_GE(parts.size(), 2u);
+  for (const chunk& part : parts) {
+    for (std::size_t i = 0; i < part.page_marks.size(); ++i) {
+      EXPECT_LT(part.page_marks[i].offset, part.text.size());
+      if (i) { EXPECT_GT(part.page_marks[i].offset, part.page_marks[i - 1].offset); }
+    }
+    // Every sentence is cited on the page it was on.
+    for (int i = 0; i < 40; ++i) {
+      const std::size_t at = part.text.find("Sentence number " + std::to_string(i) + " ");
+      if (at == std::string::npos) continue;
+      EXPECT_EQ(page_at(part.page_start, part.page_marks, at), i < 30 ? 1 : 2) << "sentence " << i;
+    }
+  }
+}
+
 TEST(Chunker, ParsedPdfEndToEnd) {
   llmaterial::rag::testing::pdf_writer w;
   for (int p = 0; p < 5; ++p) {

@@ -99,6 +99,22 @@ TEST(BuiltinReasoner, TableFactsIdentifyPtfe) {
   EXPECT_FALSE(id.citations.front().page) << "Markdown has no pages";
 }
 
+TEST(BuiltinReasoner, CitesThePageTheFactIsStatedOn) {
+  // A PDF chunk over pages 3–4: the table (with PTFE) starts on page 4.
+  hit h = make_hit(12, std::string("Plastics are common household materials.\n\n") + crafted_table, "plastics.pdf",
+                   "Permittivity at 60 GHz");
+  h.chunk.paged = true;
+  h.chunk.page_start = 3;
+  h.chunk.page_end = 4;
+  h.chunk.page_marks = {{std::uint32_t(h.chunk.text.find("| material")), 4}};
+  h.passage.page = 3;  // the matched passage (the query's words) is on page 3
+  const auto id = builtin_identify(dielectric(2.05, 1.95, 2.15), std::vector<hit>{h}, true);
+  ASSERT_EQ(id.material, "PTFE");
+  ASSERT_TRUE(cites(id, 12));
+  ASSERT_TRUE(id.citations.front().page);
+  EXPECT_EQ(*id.citations.front().page, 4);
+}
+
 TEST(BuiltinReasoner, SentenceFactsFromTextNeverSeen) {
   // Sentences, no table; names the reasoner has never seen.
   const std::vector<hit> hits{

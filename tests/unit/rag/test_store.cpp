@@ -137,7 +137,7 @@ TEST(KnowledgeStore, OpensEmptyInMemory) {
   EXPECT_FALSE(*none);
 }
 
-TEST(KnowledgeStore, FileStoreIsWalAtSchemaV2AndPersists) {
+TEST(KnowledgeStore, FileStoreIsWalAtSchemaV3AndPersists) {
   temp_dir dir;
   const std::string path = dir.file("kb.sqlite");
   auto emb = make_builtin_embedder();
@@ -150,7 +150,7 @@ TEST(KnowledgeStore, FileStoreIsWalAtSchemaV2AndPersists) {
     id = r->document.id;
   }
   EXPECT_EQ(text_scalar(path, "PRAGMA journal_mode"), "wal");
-  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 2);
+  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 3);
   auto s = knowledge_store::open(path);
   ASSERT_TRUE(s) << s.error().message;
   auto docs = s->list_documents();
@@ -199,6 +199,45 @@ TEST(KnowledgeStore, RecordsPdfPageProvenance) {
   auto again = s->get_chunk(c.id);
   ASSERT_TRUE(again);
   EXPECT_EQ(again->text, c.text);
+}
+
+TEST(KnowledgeStore, CitesThePageOfTheMatchedSentenceWithAHighlightedPassage) {
+  // One section over two pages: one chunk, pages 1–2. The sentence about zirconia is on page 2.
+  llmaterial::rag::testing::pdf_writer w;
+  w.add_text_page({"1 Ceramics", "", "Porcelain has a relative permittivity near 6 at 60 GHz."});
+  w.add_text_page({"Zirconia dental crowns reflect strongly: permittivity about 28."});
+  auto s = knowledge_store::open(":memory:");
+  auto emb = make_builtin_embedder();
+  auto r = s->add_document(bytes_of(w.finish("Ceramics")), "ceramics.pdf", *emb);
+  ASSERT_TRUE(r) << r.error().message;
+  ASSERT_EQ(r->document.chunks, 1);
+  auto hits = hybrid_search(*s, *emb, "reflecting zirconia crowns");
+  ASSERT_TRUE(hits) << hits.error().message;
+  ASSERT_EQ(hits->size(), 1u);
+  const hit& h = hits->front();
+  EXPECT_EQ(h.chunk.page_start, 1);
+  EXPECT_EQ(h.chunk.page_end, 2);
+  EXPECT_TRUE(h.chunk.paged);
+  ASSERT_EQ(h.chunk.page_marks.size(), 1u);
+  EXPECT_TRUE(h.passage.matched);
+  EXPECT_EQ(h.passage.page, 2);
+  EXPECT_EQ(h.passage.offset, h.chunk.text.find("Zirconia"));
+  // FTS5's tokenizer marks the terms: case-folded and stemmed ("reflecting" finds "reflect").
+  EXPECT_NE(h.passage.text.find("**Zirconia**"), std::string::npos) << h.passage.text;
+  EXPECT_NE(h.passage.text.find("**crowns**"), std::string::npos) << h.passage.text;
+  EXPECT_NE(h.passage.text.find("**reflect**"), std::string::npos) << h.passage.text;
+  EXPECT_EQ(h.passage.text.find("**Porcelain**"), std::string::npos) << h.passage.text;
+
+  // A query whose words the chunk lacks (a vector-only hit): its opening, its first page.
+  std::vector<hit> other{h};
+  ASSERT_TRUE(s->mark_passages("tungsten", other));
+  EXPECT_FALSE(other[0].passage.matched);
+  EXPECT_EQ(other[0].passage.page, 1);
+  EXPECT_EQ(other[0].passage.text.rfind("1 Ceramics", 0), 0u) << other[0].passage.text;
+  // Query text with FTS5 syntax in it is plain words.
+  ASSERT_TRUE(s->mark_passages("zirconia\" AND ( * ^ -", other));
+  EXPECT_TRUE(other[0].passage.matched);
+  EXPECT_EQ(other[0].passage.page, 2);
 }
 
 TEST(KnowledgeStore, ReuploadOfTheSameBytesIsANoOp) {
@@ -516,7 +555,8 @@ TEST(KnowledgeStore, FactIndexFollowsDocumentsAndUpgradesOldStores) {
 
   // A store written before the fact index (schema v1, no table, no version): opening upgrades it
   // and fills the index from the stored chunks.
-  exec_sql(path, "DROP TABLE chunk_facts; DELETE FROM meta WHERE key = 'fact_index_version'; PRAGMA user_version = 1;");
+  exec_sql(path, "DROP TABLE chunk_facts; ALTER TABLE chunks DROP COLUMN page_marks; "
+                 "DELETE FROM meta WHERE key = 'fact_index_version'; PRAGMA user_version = 1;");
   {
     auto s = knowledge_store::open(path);
     ASSERT_TRUE(s) << s.error().message;
@@ -525,8 +565,9 @@ TEST(KnowledgeStore, FactIndexFollowsDocumentsAndUpgradesOldStores) {
     ASSERT_EQ(hits->size(), 1u);
     EXPECT_EQ(hits->front().chunk.document, "facts.md");
   }
-  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 2);
+  EXPECT_EQ(scalar(path, "PRAGMA user_version"), 3);
   EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunk_facts"), rows);
+  EXPECT_EQ(scalar(path, "SELECT count(*) FROM chunks WHERE page_marks = ''"), scalar(path, "SELECT count(*) FROM chunks"));
 
   // An index written by another extractor version is rebuilt (here: emptied and marked old).
   exec_sql(path, "DELETE FROM chunk_facts; UPDATE meta SET value = '0' WHERE key = 'fact_index_version';");

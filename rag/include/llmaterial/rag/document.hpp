@@ -2,6 +2,7 @@
 /// Turning an uploaded file into text with page provenance (PDF via poppler-cpp, Markdown,
 /// plain text), and that text into structure-aware chunks.
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <string_view>
@@ -38,6 +39,12 @@ struct parsed_document {
 /// invalid_document (a PDF poppler cannot open, invalid UTF-8).
 result<parsed_document> parse_document(std::span<const std::byte> bytes, std::string_view name);
 
+/// Where a chunk's text moves on to another page: from byte `offset` of the text on, it is on `page`.
+struct page_mark {
+  std::uint32_t offset = 0;
+  int page = 1;
+};
+
 /// One chunk with its provenance.
 struct chunk {
   int ordinal = 0;           ///< position in the document
@@ -45,7 +52,13 @@ struct chunk {
   int page_end = 1;
   std::string heading_path;  ///< "Glass > Soda-lime glass" (Markdown/PDF headings above it)
   std::string text;
+  /// The page changes inside `text`, offsets ascending; empty when it is all on page_start. A
+  /// citation names the page of the sentence it quotes (page_at), not the chunk's first page.
+  std::vector<page_mark> page_marks;
 };
+
+/// The page of the byte at `offset` of a chunk's text that starts on `page_start`.
+int page_at(int page_start, std::span<const page_mark> marks, std::size_t offset) noexcept;
 
 struct chunk_options {
   std::size_t target_chars = 900;   ///< aim for chunks about this long

@@ -2,7 +2,7 @@
 /// The knowledge base on SQLite: documents → chunks (with page provenance) → FTS5 index and
 /// embedding BLOBs. WAL mode; each document is ingested in one transaction (a crash or kill
 /// mid-ingest leaves no half document); schema migrations by `PRAGMA user_version`.
-/// Tables (schema v1): meta, documents, chunks, chunk_fts (FTS5 with external content = chunks,
+/// Tables (schema v3; store.cpp has the columns): meta, documents, chunks (with page marks), chunk_fts (FTS5 with external content = chunks,
 /// kept in step by triggers; tokenizer "porter unicode61 remove_diacritics 2"), embeddings (chunk_id,
 /// model, dim, vector BLOB of dim little-endian float32). Deleting a document cascades to its chunks,
 /// their FTS rows and embeddings. Documents are parsed, chunked and embedded before their write
@@ -48,6 +48,16 @@ struct stored_chunk {
   int page_start = 1, page_end = 1;
   std::string heading_path;
   std::string text;
+  std::vector<page_mark> page_marks;  ///< page changes inside `text` (page_at); empty in stores older than v3
+  bool paged = false;                 ///< the document has pages (a PDF): citations name one
+};
+
+/// The part of a hit's chunk that matched the query (knowledge_store::mark_passages).
+struct matched_passage {
+  std::string text;         ///< ≤ ~width bytes around the best run of query terms, each wrapped in **…**; "…" where cut
+  std::size_t offset = 0;   ///< byte offset in the chunk's text of its first matched term (or of the window)
+  int page = 1;             ///< the page that term is on (page_at)
+  bool matched = false;     ///< false: no query term occurs in the chunk (a vector- or fact-only hit); text = its opening
 };
 
 /// One retrieval hit.
@@ -61,6 +71,7 @@ struct hit {
   std::optional<int> fact_rank = std::nullopt;         ///< 1-based rank in the fact-index list (search_facts)
   std::optional<double> fact_distance = std::nullopt;  ///< 0 = a stated material's Γ_f range contains the measurement
   std::string fact_material = {};                      ///< the material whose stated fact matched (fact list only)
+  matched_passage passage = {};                        ///< filled by hybrid_search (mark_passages)
 };
 
 /// What the fact index is searched for: a measured Fresnel coefficient Γ_f (normal-incidence
@@ -138,6 +149,13 @@ class knowledge_store {
   /// with its best fact. `fact_distance` = the distance in σ from the value to [a, b] (0 inside).
   /// Errors: invalid_argument (k < 1, non-finite or negative σ), storage.
   result<std::vector<hit>> search_facts(const reflection_target& target, int k) const;
+  /// Fills each hit's `passage`: the window of at most `width` bytes of its chunk holding the most
+  /// distinct query terms as FTS5 matches them (its own tokenizer, so stemmed and case- and
+  /// diacritic-folded: "reflecting" finds "reflection"; found with FTS5's highlight()), the terms
+  /// wrapped in **…**, newlines as spaces, "…" where text was cut, and the page of its first term
+  /// from the chunk's page marks. A chunk no term occurs in gets its opening and page_start.
+  /// Errors: storage.
+  result<void> mark_passages(const std::string& query, std::span<hit> hits, std::size_t width = 240) const;
 
  private:
   struct impl;
@@ -158,7 +176,8 @@ struct retrieval_options {
 
 /// Hybrid retrieval: BM25 and cosine lists (`candidates` each) fused by reciprocal rank fusion
 /// (score = Σ 1/(rrf_k + rank) over the lists a chunk is in); ties go to the better single rank,
-/// then the lower chunk id. Each hit has both ranks, raw bm25 and cosine where present.
+/// then the lower chunk id. Each hit has both ranks, raw bm25 and cosine where present, and its
+/// matched passage (mark_passages).
 /// Errors: mismatch when `emb` is not the store's model, backend, invalid_argument (k < 1), storage.
 result<std::vector<hit>> hybrid_search(const knowledge_store& store, embedder& emb, const std::string& query,
                                        const retrieval_options& options = {});

@@ -79,11 +79,11 @@ result<identification_result> identify_measurement(const rag::measurement& m, kn
 /// (every hit with score and its rank in each list).
 nlohmann::json identification_to_json(const identification_result& r);
 
-/// The passage of a chunk that matched a search: the window of about `width` characters around
-/// the sentence holding the most distinct query words (case-insensitive, words of 3+ letters),
-/// with each occurrence marked **like this** (Markdown); "…" where it was cut. The chunk's start
-/// when no word occurs (a vector or fact match).
-std::string matching_passage(std::string_view text, std::string_view query, std::size_t width = 240);
+/// One retrieval hit as JSON, the same in `retrieved`, `GET /kb/search` and `kb search --json`:
+/// document, chunk_id, page (that of the matched passage), page_start, page_end, heading, snippet
+/// (the matched passage, terms in **…**), score, bm25_rank, vector_rank, fact_rank, fact_material
+/// (null where absent), and the chunk's whole `text` when `with_text`.
+nlohmann::json hit_to_json(const rag::hit& h, bool with_text);
 
 /// Readable summary of an identification (material, category, confidence, steps, citations).
 std::string format_identification(const identification_result& r);
