@@ -6,11 +6,13 @@
 #include <numbers>
 #include <utility>
 
-#include "reflection_model.hpp"
+#include "llmaterial/physics/reflection.hpp"
 
 namespace llmaterial::rag::detail {
 
 namespace {
+
+using physics::cdouble;
 constexpr double conductor_gamma_lo = 0.97;
 }
 
@@ -43,7 +45,7 @@ double split_normal::interval_z(double a, double b) const {
 std::optional<gamma_interval> predicted_gamma(const material_fact& f, double psi) {
   const double tol = f.uncertain ? 0.10 : 0.05;
   if (f.conductor && !f.eps && !f.apparent) return gamma_interval{conductor_gamma_lo, 1.0};
-  auto lossless = [&](double e) { return gamma_half_space(cdouble(std::max(1.0, e), 0.0), psi); };
+  auto lossless = [&](double e) { return physics::reflection_magnitude(cdouble(std::max(1.0, e), 0.0), psi); };
   if (f.apparent) return gamma_interval{lossless(f.apparent->lo * (1 - tol)), lossless(f.apparent->hi * (1 + tol))};
   if (f.eps) {
     double im_lo = 0, im_hi = 0;
@@ -54,8 +56,8 @@ std::optional<gamma_interval> predicted_gamma(const material_fact& f, double psi
       im_lo = f.tan_delta->lo * f.eps->lo;
       im_hi = f.tan_delta->hi * f.eps->hi;
     }
-    const double g1 = gamma_half_space(cdouble(std::max(1.0, f.eps->lo * (1 - tol)), -im_lo), psi);
-    const double g2 = gamma_half_space(cdouble(std::max(1.0, f.eps->hi * (1 + tol)), -im_hi), psi);
+    const double g1 = physics::reflection_magnitude(cdouble(std::max(1.0, f.eps->lo * (1 - tol)), -im_lo), psi);
+    const double g2 = physics::reflection_magnitude(cdouble(std::max(1.0, f.eps->hi * (1 + tol)), -im_hi), psi);
     return gamma_interval{std::min(g1, g2), std::max(g1, g2)};
   }
   if (f.rho) {
@@ -75,7 +77,7 @@ std::vector<reflection_span> reflection_spans(std::string_view chunk_text) {
       // The wall's own ε′ (the row's value): quarter-wave maximum of a lossless slab of it.
       if (!f.eps) continue;
       const double tol = f.uncertain ? 0.10 : 0.05;
-      const double r = gamma_half_space(cdouble(std::max(1.0, f.eps->hi * (1 + tol)), 0.0));
+      const double r = physics::reflection_magnitude(cdouble(std::max(1.0, f.eps->hi * (1 + tol)), 0.0));
       s.kind = "container";
       s.gamma = {0.0, 2 * r / (1 + r * r)};
     } else if (f.thin_wall_example) {

@@ -15,7 +15,7 @@
 #include <string>
 
 #include "llmaterial/rag/reasoner.hpp"
-#include "reflection_model.hpp"
+#include "llmaterial/physics/reflection.hpp"
 
 namespace llmaterial::rag {
 
@@ -139,7 +139,7 @@ std::optional<reflection_target> reflection_target_of(const measurement& m) {
   if (psi > 0) {
     auto normal = [&](double x) {
       if (x >= 1) return 1.0;
-      return detail::gamma_half_space(detail::cdouble(detail::permittivity_from_gamma(x, psi), 0.0), 0.0);
+      return physics::reflection_magnitude(physics::cdouble(physics::lossless_permittivity(x, psi), 0.0), 0.0);
     };
     value = normal(v);
     lo = normal(lo);

@@ -47,13 +47,13 @@
 
 #include "fact_extraction.hpp"
 #include "fact_index.hpp"
-#include "reflection_model.hpp"
+#include "llmaterial/physics/reflection.hpp"
 
 namespace llmaterial::rag {
 
 namespace {
 
-using detail::cdouble;
+using physics::cdouble;
 using detail::material_fact;
 using detail::value_range;
 
@@ -145,7 +145,7 @@ measured_gamma gamma_of(const measurement& m, double psi) {
   } else if (m.relative_permittivity) {
     // Γ of the lossless ε at the measured incidence: the inverse of eq. 15.
     const auto& e = *m.relative_permittivity;
-    auto g_of = [&](double eps) { return detail::gamma_half_space(cdouble(std::max(1.0, eps), 0), psi); };
+    auto g_of = [&](double eps) { return physics::reflection_magnitude(cdouble(std::max(1.0, eps), 0), psi); };
     out.valid = std::isfinite(e.value) && e.value >= 1.0;
     out.g = g_of(e.value);
     out.s_lo = e.lo ? out.g - g_of(*e.lo) : 0.05 * out.g + 0.02;
@@ -306,7 +306,7 @@ void evaluate_container(container_model& c, const measured_gamma& mg, const valu
     for (int i = 0; i < n_d; ++i) {
       const double d_mm = wall_mm.lo + (wall_mm.hi - wall_mm.lo) * (i + 0.5) / n_d;
       double rho = 0;
-      for (double f : freqs_hz) rho += detail::slab_power_reflection(eps, d_mm * 1e-3, f);
+      for (double f : freqs_hz) rho += physics::slab_power_reflection(eps, d_mm * 1e-3, f);
       const double g = std::sqrt(rho / 3.0);
       c.gamma_min = std::min(c.gamma_min, g);
       c.gamma_max = std::max(c.gamma_max, g);
@@ -834,7 +834,7 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
       if (c.has_bulk && (nearest.empty() || c.z < best_z + 1e-9)) nearest = c.name;
     const std::string eps_words =
         mg.valid && !m.conductor_like ? "; the measurement is a dielectric with \xCE\xB5_app \xE2\x89\x88 " +
-                                            fmt_eps(detail::permittivity_from_gamma(mg.g, 0)) +
+                                            fmt_eps(physics::lossless_permittivity(mg.g, 0)) +
                                             " that the retrieved documents do not describe"
                                       : "";
     if (no_fit || table.empty())

@@ -1,35 +1,24 @@
 #pragma once
-/// Fresnel reflection (paper eq. 8), its inversion to permittivity (paper eqs. 15/16), thin
-/// multilayer walls (characteristic matrices) and the water Debye model. ε = ε′ − jε″.
+/// Fresnel reflection (paper eq. 8), its checked inversion to permittivity (paper eqs. 15/16),
+/// thin multilayer walls and the water Debye model. ε = ε′ − jε″. The reflection formulas
+/// themselves are llmaterial/physics/reflection.hpp; this adds the validated inversion.
 #include <complex>
 #include <span>
 
 #include "llmaterial/dsp/error.hpp"
+#include "llmaterial/physics/reflection.hpp"
 
 namespace llmaterial::dsp {
 
 using cdouble = std::complex<double>;
 
-/// TE: E perpendicular to the plane of incidence; TM: E in it (the paper's "parallel" case).
-enum class polarization { te, tm };
+// The formulas live once, in the header-only llmaterial_physics (shared with llmaterial_rag).
+using physics::polarization;
+using physics::layer;
+using physics::fresnel_half_space;     ///< paper eq. 8 (TM) and its TE form
+using physics::multilayer_reflection;  ///< walls of layers (characteristic matrices)
 
 const char* to_string(polarization p) noexcept;
-
-/// Amplitude reflection coefficient of a half-space of permittivity `eps` seen from air at
-/// incidence angle `theta_rad` from the normal (paper eq. 8 for TM).
-cdouble fresnel_half_space(cdouble eps, double theta_rad, polarization pol);
-
-/// One layer of a wall: permittivity and thickness.
-struct layer {
-  cdouble eps{1.0, 0.0};
-  double thickness_m = 0;
-};
-
-/// Reflection coefficient of air | layers... | back half-space (eps_back; 1 = air behind,
-/// water for a filled container) at `freq_hz` and `theta_rad`. With no layers it equals
-/// fresnel_half_space(eps_back, ...).
-cdouble multilayer_reflection(std::span<const layer> layers, cdouble eps_back, double theta_rad,
-                              double freq_hz, polarization pol);
 
 /// Outcome of inverting |Γ| to a real relative permittivity.
 struct permittivity_inversion {
