@@ -359,8 +359,8 @@ measurement measured(double gamma, double rel_sigma, const char* shape, nlohmann
   m.normalization = "geometry";
   m.calibrated = true;
   m.near_field = true;
-  m.shape = shape;
-  m.geometry = std::move(geometry);
+  if (!geometry.contains("shape")) geometry["shape"] = shape;
+  m.geometry = geometry_hint_from_json(geometry);
   return m;
 }
 

@@ -40,6 +40,26 @@ bool read_bool(const nlohmann::json& flags, const char* key, bool fallback) {
 
 }  // namespace
 
+geometry_hint geometry_hint_from_json(const nlohmann::json& g) {
+  geometry_hint h;
+  if (!g.is_object()) return h;
+  h.json = g;
+  if (const auto* s = member(g, "shape"); s && s->is_string()) h.shape = s->get<std::string>();
+  const auto length = [&](const char* key) {
+    const auto v = finite_number(member(g, key));
+    return v && *v > 0 ? *v : 0.0;
+  };
+  h.radius_m = length("radius_m");
+  h.height_m = length("height_m");
+  h.width_m = length("width_m");
+  h.depth_m = length("depth_m");
+  if (const double t = length("wall_thickness_m"); t > 0 && t < 0.05) h.wall_thickness_m = t;
+  if (const auto* v = member(g, "hollow"); v && v->is_boolean()) h.hollow = v->get<bool>();
+  if (const auto* v = member(g, "solid"); v && v->is_boolean()) h.hollow = !v->get<bool>();
+  if (h.wall_thickness_m && !h.hollow) h.hollow = true;
+  return h;
+}
+
 measurement measurement_from_analysis_json(const nlohmann::json& analysis) {
   measurement m;
   static const nlohmann::json empty = nlohmann::json::object();
@@ -74,12 +94,7 @@ measurement measurement_from_analysis_json(const nlohmann::json& analysis) {
   const nlohmann::json* g = nullptr;
   if (const auto* c = member(analysis, "capture")) g = member(*c, "geometry");
   if (!g || !g->is_object()) g = member(analysis, "geometry");
-  if (g && g->is_object()) {
-    m.geometry = *g;
-    if (const auto* s = member(*g, "shape"); s && s->is_string()) m.shape = s->get<std::string>();
-  } else {
-    m.geometry = nullptr;
-  }
+  if (g && g->is_object()) m.geometry = geometry_hint_from_json(*g);
 
   if (const auto* n = member(analysis, "notes"); n && n->is_array())
     for (const auto& s : *n)

@@ -85,30 +85,20 @@ std::string build_query(const measurement& m) {
   }
 
   // Geometry
-  std::string shape = m.shape.value_or("");
-  if (shape.empty() && m.geometry.is_object() && m.geometry.contains("shape") && m.geometry["shape"].is_string())
-    shape = m.geometry["shape"].get<std::string>();
-  // The hint's optional hollow/solid key (docs/physics.md §4) says container or body outright.
-  std::optional<bool> hollow;
-  if (m.geometry.is_object()) {
-    if (m.geometry.contains("hollow") && m.geometry["hollow"].is_boolean()) hollow = m.geometry["hollow"].get<bool>();
-    if (m.geometry.contains("solid") && m.geometry["solid"].is_boolean()) hollow = !m.geometry["solid"].get<bool>();
-    if (m.geometry.contains("wall_thickness_m")) hollow = true;
-  }
-  if (shape == "cylinder") {
-    const double d = 200 * num(m.geometry, "radius_m"), h = 100 * num(m.geometry, "height_m");
+  const geometry_hint& g = m.geometry;
+  if (g.shape == "cylinder") {
+    const double d = 200 * g.radius_m, h = 100 * g.height_m;
     std::string s = "cylinder " + fmt(d, 1) + " cm diameter, " + fmt(h, 1) + " cm tall";
-    if (hollow) s += *hollow ? ", hollow container, thin wall" : ", solid body";
+    if (g.hollow) s += *g.hollow ? ", hollow container, thin wall" : ", solid body";
     else if (d > 0 && d <= 15 && h <= 40) s += ", cup or bottle size";
     add(s);
-  } else if (shape == "box") {
-    add("box " + fmt(100 * num(m.geometry, "width_m"), 1) + " x " + fmt(100 * num(m.geometry, "height_m"), 1) + " x " +
-        fmt(100 * num(m.geometry, "depth_m"), 1) + " cm, solid body");
-  } else if (shape == "plate") {
-    add("flat plate " + fmt(100 * num(m.geometry, "width_m"), 1) + " x " + fmt(100 * num(m.geometry, "height_m"), 1) +
+  } else if (g.shape == "box") {
+    add("box " + fmt(100 * g.width_m, 1) + " x " + fmt(100 * g.height_m, 1) + " x " + fmt(100 * g.depth_m, 1) +
         " cm, solid body");
-  } else if (shape == "sphere") {
-    add("sphere " + fmt(200 * num(m.geometry, "radius_m"), 1) + " cm diameter");
+  } else if (g.shape == "plate") {
+    add("flat plate " + fmt(100 * g.width_m, 1) + " x " + fmt(100 * g.height_m, 1) + " cm, solid body");
+  } else if (g.shape == "sphere") {
+    add("sphere " + fmt(200 * g.radius_m, 1) + " cm diameter");
   }
 
   // Only the flags that signal a problem add words.

@@ -221,59 +221,44 @@ std::string majority_category(const std::vector<material_fact>& facts, const std
   return best;
 }
 
-struct geometry_hint {
+// The hint in the units the documents use (cm, mm).
+struct hint_cm {
   std::string shape;
   double diameter_cm = 0, height_cm = 0;
-  bool cylinder = false;
-  // Optional keys beyond conventions.md §4 that a caller may add to the hint:
-  // "solid": true (or "hollow": false) rules out thin walls; "hollow": true rules out a solid
-  // body; "wall_thickness_m" replaces the documented wall-thickness ranges.
-  std::optional<bool> hollow;
+  bool cylinder = false;        // a cylinder with both dimensions
+  std::optional<bool> hollow;   // see rag::geometry_hint
   std::optional<double> wall_mm;
+  const geometry_hint* g = nullptr;
 };
 
-geometry_hint hint_of(const measurement& m) {
-  geometry_hint h;
-  if (m.shape) h.shape = *m.shape;
-  const auto& g = m.geometry;
-  if (g.is_object()) {
-    if (h.shape.empty() && g.contains("shape") && g["shape"].is_string()) h.shape = g["shape"].get<std::string>();
-    auto num = [&](const char* k) -> double {
-      return g.contains(k) && g[k].is_number() ? g[k].get<double>() : 0.0;
-    };
-    if (h.shape == "cylinder") {
-      h.diameter_cm = 200 * num("radius_m");
-      h.height_cm = 100 * num("height_m");
-      h.cylinder = h.diameter_cm > 0 && h.height_cm > 0;
-    } else if (h.shape == "sphere") {
-      h.diameter_cm = 200 * num("radius_m");
-    } else if (h.shape == "box") {
-      h.diameter_cm = 100 * num("width_m");
-      h.height_cm = 100 * num("height_m");
-    } else if (h.shape == "plate") {
-      h.diameter_cm = 100 * num("width_m");
-      h.height_cm = 100 * num("height_m");
-    }
-    if (g.contains("hollow") && g["hollow"].is_boolean()) h.hollow = g["hollow"].get<bool>();
-    if (g.contains("solid") && g["solid"].is_boolean()) h.hollow = !g["solid"].get<bool>();
-    if (const double t = num("wall_thickness_m"); t > 0 && t < 0.05) {
-      h.wall_mm = 1000 * t;
-      if (!h.hollow) h.hollow = true;
-    }
+hint_cm hint_of(const measurement& m) {
+  const geometry_hint& g = m.geometry;
+  hint_cm h;
+  h.g = &g;
+  h.shape = g.shape;
+  if (g.shape == "cylinder") {
+    h.diameter_cm = 200 * g.radius_m;
+    h.height_cm = 100 * g.height_m;
+    h.cylinder = h.diameter_cm > 0 && h.height_cm > 0;
+  } else if (g.shape == "sphere") {
+    h.diameter_cm = 200 * g.radius_m;
+  } else if (g.shape == "box" || g.shape == "plate") {
+    h.diameter_cm = 100 * g.width_m;
+    h.height_cm = 100 * g.height_m;
   }
+  h.hollow = g.hollow;
+  if (g.wall_thickness_m) h.wall_mm = 1000 * *g.wall_thickness_m;
   return h;
 }
 
-std::string describe_geometry(const geometry_hint& h, const nlohmann::json& g) {
+std::string describe_geometry(const hint_cm& h) {
   if (h.shape.empty()) return "no geometry hint";
   if (h.shape == "cylinder" && h.cylinder)
     return "a cylinder " + fmt(h.diameter_cm, 1) + " cm across and " + fmt(h.height_cm, 1) + " cm tall";
   if (h.shape == "sphere") return "a sphere " + fmt(h.diameter_cm, 1) + " cm across";
-  if (h.shape == "box" && g.is_object()) {
-    auto num = [&](const char* k) { return g.contains(k) && g[k].is_number() ? 100 * g[k].get<double>() : 0.0; };
-    return "a box " + fmt(num("width_m"), 1) + " \xC3\x97 " + fmt(num("height_m"), 1) + " \xC3\x97 " +
-           fmt(num("depth_m"), 1) + " cm";
-  }
+  if (h.shape == "box")
+    return "a box " + fmt(100 * h.g->width_m, 1) + " \xC3\x97 " + fmt(100 * h.g->height_m, 1) + " \xC3\x97 " +
+           fmt(100 * h.g->depth_m, 1) + " cm";
   if (h.shape == "plate") return "a plate " + fmt(h.diameter_cm, 1) + " \xC3\x97 " + fmt(h.height_cm, 1) + " cm";
   return "a " + h.shape;
 }
@@ -327,7 +312,7 @@ struct quality {
   std::vector<std::string> notes;
 };
 
-quality assess_quality(const measurement& m, const geometry_hint& h) {
+quality assess_quality(const measurement& m, const hint_cm& h) {
   quality q;
   if (m.low_snr) {
     q.factor *= 0.6;
@@ -363,7 +348,7 @@ quality assess_quality(const measurement& m, const geometry_hint& h) {
   return q;
 }
 
-std::string measurement_step(const measurement& m, const measured_gamma& mg, const geometry_hint& h) {
+std::string measurement_step(const measurement& m, const measured_gamma& mg, const hint_cm& h) {
   std::string s = "Measured ";
   if (m.relative_permittivity) {
     const auto& e = *m.relative_permittivity;
@@ -381,7 +366,7 @@ std::string measurement_step(const measurement& m, const measured_gamma& mg, con
     s += "no reflectivity";
   }
   s += ", " + m.normalization + " normalisation";
-  s += ", " + describe_geometry(h, m.geometry);
+  s += ", " + describe_geometry(h);
   if (m.incidence_deg > 0.5) s += ", incidence " + fmt(m.incidence_deg, 1) + "\xC2\xB0";
   if (m.rcs_m2) s += ", RCS " + fmt_sci(m.rcs_m2->value) + " m\xC2\xB2";
   if (m.snr_db) s += ", SNR " + fmt(m.snr_db->value, 0) + " dB";
@@ -429,7 +414,7 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
   id.backend = "builtin";
   id.rag = rag;
 
-  const geometry_hint hint = hint_of(m);
+  const hint_cm hint = hint_of(m);
   // Incidence for the Fresnel comparison: spheres and cylinders face the radar with their
   // specular point (ψ = 0); plates and boxes at the reported incidence (conventions.md §4).
   const double psi = (hint.shape == "cylinder" || hint.shape == "sphere") ? 0.0 : m.incidence_deg * deg;
@@ -795,7 +780,7 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
       if (cm.z <= 1.0) fits.push_back(w + " (" + rng + ")");
       else misfits.push_back(w + " (" + rng + ")");
     }
-    std::string s = "The geometry is " + describe_geometry(hint, m.geometry) + ", the size of " + join(names, ", ") +
+    std::string s = "The geometry is " + describe_geometry(hint) + ", the size of " + join(names, ", ") +
                     " " + where + ".";
     if (m.conductor_like) {
       s += fits.empty() ? " None of them is a metal container."
@@ -808,10 +793,10 @@ identification builtin_identify(const measurement& m, std::span<const hit> hits,
     }
     step(s);
   } else if (hint.cylinder && !container_rows.empty()) {
-    step("The geometry is " + describe_geometry(hint, m.geometry) +
+    step("The geometry is " + describe_geometry(hint) +
          "; no documented container has that size, so it is treated as a solid body.");
   } else if (hint.cylinder) {
-    step("The geometry is " + describe_geometry(hint, m.geometry) +
+    step("The geometry is " + describe_geometry(hint) +
          "; if it is a thin-walled container its reading may be a wall resonance rather than the bulk "
          "permittivity (no retrieved chunk describes containers of this size).");
   }

@@ -24,8 +24,7 @@ inline rag::measurement glass_measurement() {
   m.normalization = "geometry";
   m.calibrated = true;
   m.incidence_deg = 0;
-  m.shape = "cylinder";
-  m.geometry = {{"shape", "cylinder"}, {"radius_m", 0.035}, {"height_m", 0.2}};
+  m.geometry = rag::geometry_hint_from_json({{"shape", "cylinder"}, {"radius_m", 0.035}, {"height_m", 0.2}});
   m.notes = {"background subtracted"};
   return m;
 }

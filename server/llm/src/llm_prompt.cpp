@@ -144,9 +144,10 @@ std::string user_prompt(const rag::measurement& m, std::span<const rag::hit> hit
      << "- low_confidence: " << yes_no(m.low_confidence) << "\n"
      << "- incidence angle: " << num(m.incidence_deg) << " deg\n";
   os << "\n## Geometry\n";
-  if (m.shape || (!m.geometry.is_null() && !m.geometry.empty())) {
-    if (m.shape) os << "- shape hint: " << *m.shape << "\n";
-    if (!m.geometry.is_null()) os << "- geometry: " << m.geometry.dump() << "\n";
+  if (m.geometry.given() || (!m.geometry.json.is_null() && !m.geometry.json.empty())) {
+    if (m.geometry.given()) os << "- shape hint: " << m.geometry.shape << "\n";
+    if (!m.geometry.json.is_null()) os << "- geometry: " << m.geometry.json.dump() << "\n";
+    if (m.geometry.hollow) os << "- " << (*m.geometry.hollow ? "hollow (a container with a thin wall)" : "solid body") << "\n";
   } else {
     os << "- none given (shape unknown)\n";
   }

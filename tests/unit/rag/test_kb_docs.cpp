@@ -262,8 +262,7 @@ TEST(KbDocs, OpenSetUploadBesideTheShippedDocuments) {
   m.fresnel_coefficient = measured_value{g(24), g(21), g(28)};
   m.normalization = "geometry";
   m.calibrated = true;
-  m.shape = "box";
-  m.geometry = {{"shape", "box"}, {"width_m", 0.1}, {"height_m", 0.1}, {"depth_m", 0.05}};
+  m.geometry = geometry_hint_from_json({{"shape", "box"}, {"width_m", 0.1}, {"height_m", 0.1}, {"depth_m", 0.05}});
 
   const auto before = builtin_identify(m, every_chunk(store), true);
   EXPECT_EQ(before.material.find("irconia"), std::string::npos) << steps(before);

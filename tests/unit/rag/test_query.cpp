@@ -71,9 +71,9 @@ TEST(MeasurementFromAnalysisJson, ReadsTheCliAnalysis) {
   EXPECT_FALSE(m.conductor_like);
   EXPECT_FALSE(m.low_snr);
   EXPECT_EQ(m.incidence_deg, 0.0);
-  ASSERT_TRUE(m.shape);
-  EXPECT_EQ(*m.shape, "cylinder");
-  EXPECT_DOUBLE_EQ(m.geometry["radius_m"].get<double>(), 0.04);
+  EXPECT_EQ(m.geometry.shape, "cylinder");
+  EXPECT_DOUBLE_EQ(m.geometry.radius_m, 0.04);
+  EXPECT_DOUBLE_EQ(m.geometry.json["radius_m"].get<double>(), 0.04);
   EXPECT_TRUE(m.notes.empty());
 }
 
@@ -101,8 +101,8 @@ TEST(MeasurementFromAnalysisJson, MissingKeysAndWrongTypesAreIgnored) {
   EXPECT_FALSE(empty.relative_permittivity);
   EXPECT_FALSE(empty.fresnel_coefficient);
   EXPECT_EQ(empty.normalization, "prca");
-  EXPECT_FALSE(empty.shape);
-  EXPECT_TRUE(empty.geometry.is_null());
+  EXPECT_FALSE(empty.geometry.given());
+  EXPECT_TRUE(empty.geometry.json.is_null());
 
   const auto junk = measurement_from_analysis_json(json::parse(R"({
     "parameters": {"relative_permittivity": "5.6", "fresnel_coefficient": 0.4, "rcs_m2": [1]},
@@ -118,7 +118,7 @@ TEST(MeasurementFromAnalysisJson, MissingKeysAndWrongTypesAreIgnored) {
   EXPECT_FALSE(junk.low_snr);
   EXPECT_EQ(junk.normalization, "prca");
   EXPECT_EQ(junk.incidence_deg, 0.0);
-  EXPECT_FALSE(junk.shape);
+  EXPECT_FALSE(junk.geometry.given());
   ASSERT_EQ(junk.notes.size(), 1u);
 
   const auto not_object = measurement_from_analysis_json(json::array({1, 2}));
@@ -174,8 +174,7 @@ TEST(BuildQuery, ChangesWithTheMeasurement) {
   EXPECT_TRUE(has(q, "low permittivity") && has(q, "moderate permittivity")) << q;
 
   auto box = b;
-  box.shape = "box";
-  box.geometry = {{"shape", "box"}, {"width_m", 0.15}, {"height_m", 0.12}, {"depth_m", 0.08}};
+  box.geometry = geometry_hint_from_json({{"shape", "box"}, {"width_m", 0.15}, {"height_m", 0.12}, {"depth_m", 0.08}});
   EXPECT_TRUE(has(build_query(box), "box 15.0 x 12.0 x 8.0 cm")) << build_query(box);
   auto moving = b;
   moving.velocity_mps = measured_value{0.8, 0.7, 0.9};
@@ -224,13 +223,43 @@ TEST(ReflectionTarget, FromTheMeasurement) {
 
 TEST(BuildQuery, HollowOrSolidFromTheHint) {
   measurement m = dielectric(6.0, 5.0, 7.2);
-  m.shape = "cylinder";
-  m.geometry = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}};
+  nlohmann::json g = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}};
+  m.geometry = geometry_hint_from_json(g);
   EXPECT_TRUE(has(build_query(m), "cup or bottle size"));
-  m.geometry["hollow"] = true;
+  g["hollow"] = true;
+  m.geometry = geometry_hint_from_json(g);
   EXPECT_TRUE(has(build_query(m), "hollow container"));
-  m.geometry["hollow"] = false;
+  g["hollow"] = false;
+  m.geometry = geometry_hint_from_json(g);
   const std::string q = build_query(m);
   EXPECT_TRUE(has(q, "solid body"));
   EXPECT_FALSE(has(q, "container"));
+}
+
+TEST(GeometryHint, ParsedOnceWithOneMeaningPerKey) {
+  // The query and the reasoner used to read wall_thickness_m differently (any value meant hollow
+  // to one, only 0 < t < 5 cm to the other): now both read this.
+  auto h = geometry_hint_from_json({{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}, {"wall_thickness_m", 0.0025}});
+  EXPECT_EQ(h.shape, "cylinder");
+  ASSERT_TRUE(h.wall_thickness_m);
+  EXPECT_DOUBLE_EQ(*h.wall_thickness_m, 0.0025);
+  ASSERT_TRUE(h.hollow);
+  EXPECT_TRUE(*h.hollow);
+  // A "wall" of 8 cm is a body: ignored, and it does not make the object hollow.
+  h = geometry_hint_from_json({{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.1}, {"wall_thickness_m", 0.08}});
+  EXPECT_FALSE(h.wall_thickness_m);
+  EXPECT_FALSE(h.hollow);
+  measurement m = dielectric(6.0, 5.0, 7.2);
+  m.geometry = h;
+  EXPECT_FALSE(has(build_query(m), "hollow")) << build_query(m);
+  // An explicit solid wins over a wall thickness; wrong types and non-positive sizes are ignored.
+  h = geometry_hint_from_json({{"shape", "box"}, {"width_m", "wide"}, {"height_m", -1}, {"depth_m", 0.05},
+                               {"wall_thickness_m", 0.002}, {"solid", true}});
+  EXPECT_EQ(h.width_m, 0.0);
+  EXPECT_EQ(h.height_m, 0.0);
+  EXPECT_EQ(h.depth_m, 0.05);
+  ASSERT_TRUE(h.hollow);
+  EXPECT_FALSE(*h.hollow);
+  EXPECT_FALSE(geometry_hint_from_json("cylinder").given());
+  EXPECT_TRUE(geometry_hint_from_json("cylinder").json.is_null());
 }

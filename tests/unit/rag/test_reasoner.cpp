@@ -47,8 +47,7 @@ measurement conductor() {
   m.conductor_like = true;
   m.normalization = "geometry";
   m.calibrated = true;
-  m.geometry = {{"shape", "box"}, {"width_m", 0.12}, {"height_m", 0.08}, {"depth_m", 0.06}};
-  m.shape = "box";
+  m.geometry = geometry_hint_from_json({{"shape", "box"}, {"width_m", 0.12}, {"height_m", 0.08}, {"depth_m", 0.06}});
   return m;
 }
 
@@ -239,8 +238,7 @@ TEST(BuiltinReasoner, ThinWallContainerReadingIsExplainedByTheWall) {
   const std::vector<hit> hits{make_hit(30, containers, "walls.md"),
                               make_hit(31, "The apparent permittivity of human skin (category biological) is about 17 to 20.")};
   auto m = dielectric(17, 14, 22);
-  m.shape = "cylinder";
-  m.geometry = {{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.09}};
+  m.geometry = geometry_hint_from_json({{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.09}});
   const auto id = builtin_identify(m, hits, true);
   EXPECT_EQ(id.category, "ceramic") << all_steps(id);
   EXPECT_EQ(id.material, "porcelain");
@@ -250,7 +248,7 @@ TEST(BuiltinReasoner, ThinWallContainerReadingIsExplainedByTheWall) {
   EXPECT_EQ(all_steps(id).find("PET walls"), std::string::npos) << all_steps(id);
 
   // Told that the object is solid, the same reading is skin-like.
-  m.geometry["solid"] = true;
+  m.geometry = geometry_hint_from_json({{"shape", "cylinder"}, {"radius_m", 0.04}, {"height_m", 0.09}, {"solid", true}});
   const auto solid = builtin_identify(m, hits, true);
   EXPECT_EQ(solid.category, "biological") << all_steps(solid);
 }

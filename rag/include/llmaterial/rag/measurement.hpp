@@ -17,6 +17,26 @@ struct measured_value {
   std::optional<double> hi;
 };
 
+/// The geometry hint (conventions.md §4, plus the optional keys of docs/physics.md §4) as the
+/// retrieval query and the reasoners read it: parsed once, by geometry_hint_from_json, so that
+/// every reader agrees on what a key means.
+struct geometry_hint {
+  std::string shape;  ///< "sphere" | "cylinder" | "plate" | "box"; empty = no hint
+  double radius_m = 0, height_m = 0, width_m = 0, depth_m = 0;  ///< 0 = not given (or not a positive number)
+  /// "hollow": true/false, or "solid": false/true ("solid" decides when both are given); a
+  /// usable wall thickness implies true unless the hint says otherwise.
+  std::optional<bool> hollow;
+  /// "wall_thickness_m" when 0 < t < 0.05 m (a thicker "wall" is a body, and the key is ignored).
+  std::optional<double> wall_thickness_m;
+  nlohmann::json json;  ///< the hint as given (the LLM prompt shows it); null when there is none
+
+  bool given() const { return !shape.empty(); }
+};
+
+/// Reads a geometry hint object; anything that is not an object gives an empty hint, keys of the
+/// wrong type are ignored.
+geometry_hint geometry_hint_from_json(const nlohmann::json& hint);
+
 struct measurement {
   std::optional<measured_value> range_m;
   std::optional<measured_value> velocity_mps;
@@ -37,8 +57,7 @@ struct measurement {
   bool incidence_outside_model = false;
   bool low_confidence = false;
   double incidence_deg = 0;
-  std::optional<std::string> shape;    ///< "sphere" | "cylinder" | "plate" | "box" when a hint was given
-  nlohmann::json geometry;             ///< the hint as given (null if none)
+  geometry_hint geometry;              ///< empty (shape "") when no hint was given
   std::vector<std::string> notes;      ///< the DSP's plain-language remarks
 };
 
