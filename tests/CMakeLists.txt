@@ -58,3 +58,20 @@ if(TARGET llmaterial_test_doubles)
   add_executable(fake_llm_server ${CMAKE_CURRENT_SOURCE_DIR}/browser/fake_llm_server.cpp)
   target_link_libraries(fake_llm_server PRIVATE llmaterial_test_doubles)
 endif()
+
+# The dashboard in a real browser: node's test runner drives Debian's chromium (playwright-core,
+# installed by docker/install-deps.sh with npm ci in tests/browser) against the real daemon on an
+# ephemeral port and fake_llm_server. Screenshots go to the build tree as artifacts.
+find_program(LLMATERIAL_NODE node)
+if(LLMATERIAL_NODE AND TARGET fake_llm_server)
+  set(LLMATERIAL_BROWSER_ARTIFACTS "${CMAKE_BINARY_DIR}/browser-artifacts")
+  add_test(NAME browser_dashboard
+           COMMAND ${LLMATERIAL_NODE} --test dashboard.test.mjs
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/browser)
+  set_tests_properties(browser_dashboard PROPERTIES
+    LABELS browser
+    TIMEOUT 600
+    ENVIRONMENT "LLMATERIAL_CLI=$<TARGET_FILE:llmaterial>;FAKE_LLM_SERVER=$<TARGET_FILE:fake_llm_server>;LLMATERIAL_SHARED_DIR=${LLMATERIAL_SHARED_DIR};LLMATERIAL_BROWSER_ARTIFACTS=${LLMATERIAL_BROWSER_ARTIFACTS}")
+elseif(NOT LLMATERIAL_NODE)
+  message(STATUS "node not found: the browser test (browser_dashboard) is not registered; run docker/install-deps.sh")
+endif()
