@@ -208,6 +208,7 @@ TEST_F(Daemon, HealthzReportsTheShippedKnowledgeBase) {
   EXPECT_GT(r.body["chunks"].get<int>(), 50);
   EXPECT_TRUE(r.body["active_calibration"].is_null());
   EXPECT_EQ(r.body["llm"]["backend"], "builtin");
+  EXPECT_TRUE(r.body["llm"]["model"].is_null());
 }
 
 TEST_F(Daemon, IdentifyMatchesTheCliForTheSameInputs) {
@@ -412,6 +413,20 @@ TEST_F(Daemon, KnowledgeDocumentsUploadListSearchDelete) {
   EXPECT_EQ(s.body["hits"][0]["document"], "zirconia.md");
   EXPECT_NE(s.body["hits"][0]["snippet"].get<std::string>().find("**zirconia**"), std::string::npos) << s.body["hits"][0]["snippet"];
   EXPECT_EQ(s.body["hits"][0]["bm25_rank"], 1);
+  EXPECT_TRUE(s.body["hits"][0]["page"].is_null()) << "Markdown has no pages";
+
+  // The chunk behind a hit, whole, by id; unknown ids are 404, other methods 405.
+  const long long chunk_id = s.body["hits"][0]["chunk_id"].get<long long>();
+  auto c = call("GET", "/kb/chunks/" + std::to_string(chunk_id));
+  ASSERT_EQ(c.status, 200) << c.raw;
+  EXPECT_EQ(c.body["chunk_id"], chunk_id);
+  EXPECT_EQ(c.body["document"], "zirconia.md");
+  EXPECT_EQ(c.body["text"], s.body["hits"][0]["text"]);
+  EXPECT_EQ(c.body["paged"], false);
+  EXPECT_TRUE(c.body["pages"].is_array());
+  EXPECT_EQ(call("GET", "/kb/chunks/999999").status, 404);
+  EXPECT_EQ(call("GET", "/kb/chunks/x1").status, 404);
+  EXPECT_EQ(call("DELETE", "/kb/chunks/" + std::to_string(chunk_id)).status, 405);
 
   auto garbage = post_form("/kb/documents", form().file("file", "noise.bin", std::string("\x00\xff\xfe\x01", 4) + std::string(100, '\0')));
   EXPECT_EQ(garbage.status, 415) << garbage.raw;
@@ -583,12 +598,16 @@ TEST_F(DaemonLlm, TokensStreamToTheWebSocketWithThinkingApartFromTheAnswer) {
   const auto got = reader.until("result");
   ASSERT_FALSE(got.empty());
   ASSERT_EQ(got.back()["type"], "result");
-  std::string thinking, answer;
+  std::string thinking, answer, verdict;
   for (const auto& m : got) {
     if (m["type"] != "llm_token") continue;
     EXPECT_EQ(m["job"], r.body["job"]);
     (m["channel"] == "thinking" ? thinking : answer) += m["text"].get<std::string>();
+    if (m["pass"] == "answer") verdict += m["text"].get<std::string>();
+    else EXPECT_EQ(m["pass"], "reasoning") << m;
   }
+  // The verdict pass is told apart: what it streamed is the JSON answer, and only that.
+  EXPECT_EQ(json::parse(verdict)["material"], "soda-lime glass") << verdict;
   EXPECT_EQ(thinking, "Γ_f 0.65 fits glass or porcelain…");
   EXPECT_EQ(answer.rfind("The cup is most likely glass.", 0), 0u) << answer;
   EXPECT_NE(answer.find("soda-lime glass"), std::string::npos);  // the answer pass streams too
@@ -596,6 +615,65 @@ TEST_F(DaemonLlm, TokensStreamToTheWebSocketWithThinkingApartFromTheAnswer) {
   const json& id = got.back()["result"]["identification"];
   EXPECT_EQ(id["backend"], "ollama");
   EXPECT_EQ(id["material"], "soda-lime glass");
+}
+
+TEST_F(DaemonLlm, AFullJobQueueAnswers503WithRetryAfterAndLosesNothing) {
+  // One job at a time; the first is held by a model that takes 1.5 s to say anything.
+  test::ollama_chat_script slow = test::fake_ollama::reasoning("weighing Γ_f", "glass");
+  slow.first_token_delay = std::chrono::milliseconds(1500);
+  ollama.push_chat(slow);
+  ollama.push_chat(test::fake_ollama::answer(test::glass_answer().dump()));
+  start([&](daemon::daemon_settings& s) {
+    s.llm_backend = "ollama";
+    s.llm.endpoints = {test::endpoint("ollama", ollama.base_url(), "qwen3:8b")};
+    s.max_jobs = 1;
+  });
+  auto first = post_form("/identify?async=true", identify_form("glass_cup"));
+  ASSERT_EQ(first.status, 202) << first.raw;
+  auto second = post_form("/identify", identify_form("glass_cup"));
+  EXPECT_EQ(second.status, 503) << second.raw;
+  EXPECT_EQ(second.body["error"]["type"], "unavailable");
+  EXPECT_EQ(second.header("Retry-After"), "5");
+  // The first job still completes; afterwards there is room again.
+  const std::string job = first.body["job"].get<std::string>();
+  json state;
+  for (int i = 0; i < 200; ++i) {
+    state = call("GET", "/jobs/" + job).body;
+    if (state["state"] == "done" || state["state"] == "failed") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(state["state"], "done") << state;
+  EXPECT_EQ(state["result"]["identification"]["material"], "soda-lime glass");
+  ollama.set_default_chat(test::fake_ollama::answer(test::glass_answer().dump()));
+  EXPECT_EQ(post_form("/analyze", identify_form("glass_cup")).status, 200);
+}
+
+TEST_F(Daemon, ConnectionsOverTheLimitGetA503AndServiceResumesWhenTheyClose) {
+  srv->stop();
+  srv.reset();
+  start([](daemon::daemon_settings& s) { s.max_connections = 2; });
+  net::io_context io;
+  std::vector<net::ip::tcp::socket> idle;
+  for (int i = 0; i < 2; ++i) {
+    idle.emplace_back(io);
+    idle.back().connect({net::ip::make_address("127.0.0.1"), srv->port()});
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // both accepted and counted
+  // The third gets the 503 itself, not a reset (the daemon drains its request before closing).
+  for (int i = 0; i < 3; ++i) {
+    const std::string got = raw_exchange("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n", std::chrono::milliseconds(2000));
+    EXPECT_EQ(got.rfind("HTTP/1.1 503", 0), 0u) << got;
+    EXPECT_NE(got.find("Retry-After: 5"), std::string::npos) << got;
+    EXPECT_NE(got.find("max_connections"), std::string::npos) << got;
+  }
+  for (auto& sock : idle) sock.close();
+  bool ok = false;
+  for (int i = 0; i < 50 && !ok; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    ok = raw_exchange("GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", std::chrono::milliseconds(2000))
+             .rfind("HTTP/1.1 200", 0) == 0;
+  }
+  EXPECT_TRUE(ok) << "the daemon serves again once the idle connections are gone";
 }
 
 TEST_F(DaemonLlm, UnreachableLlmFallsBackToTheBuiltinReasoner) {
@@ -608,6 +686,7 @@ TEST_F(DaemonLlm, UnreachableLlmFallsBackToTheBuiltinReasoner) {
   EXPECT_NE(r.body["identification"]["warnings"].dump().find("fell back"), std::string::npos) << r.body["identification"]["warnings"];
   auto h = call("GET", "/healthz");
   EXPECT_EQ(h.body["llm"]["reachable"], false);
+  EXPECT_EQ(h.body["llm"]["model"], "qwen3:8b");
 }
 
 TEST_F(DaemonLlm, LlmFailingMidStreamFallsBackAndTheDaemonStaysUp) {

@@ -393,7 +393,10 @@ void api::handle(http_in in, reply_fn reply) {
         return 0;
       });
       j["uptime_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.started).count();
-      j["llm"] = {{"backend", s.settings.llm_backend}};
+      j["llm"] = {{"backend", s.settings.llm_backend},
+                  {"model", s.settings.llm_backend == "builtin" || s.settings.llm.endpoints.empty()
+                                ? json(nullptr)
+                                : json(s.settings.llm.endpoints.front().model)}};
       bool any = s.settings.llm_backend == "builtin";
       for (const auto& e : s.settings.llm.endpoints) {
         if (any) break;
@@ -577,8 +580,12 @@ void api::handle(http_in in, reply_fn reply) {
               llm::llm_settings mine = s.settings.llm;
               if (!req->model.empty())
                 for (auto& e : mine.endpoints) e.model = req->model;
-              mine.on_token = [&s, job_id](std::string_view channel, std::string_view text) {
-                s.hub.broadcast("llm_token", {{"job", job_id}, {"channel", channel}, {"text", text}}, msg_priority::normal);
+              // Both hooks run on this worker thread, one pass after the other.
+              auto pass = std::make_shared<std::string>("reasoning");
+              mine.on_pass = [pass](std::string_view p) { *pass = p; };
+              mine.on_token = [&s, job_id, pass](std::string_view channel, std::string_view text) {
+                s.hub.broadcast("llm_token", {{"job", job_id}, {"pass", *pass}, {"channel", channel}, {"text", text}},
+                                msg_priority::normal);
               };
               retrieved->id = llm::make_reasoner(mine)(meas, retrieved->hits, io.rag);
             }
@@ -752,6 +759,14 @@ void api::handle(http_in in, reply_fn reply) {
       });
     }
     return method_not_allowed("GET, DELETE");
+  }
+  if (auto id = id_from(p, "/kb/chunks/")) {
+    if (m != "GET") return method_not_allowed("GET");
+    return on_db([&s, id = *id]() {
+      auto c = s.kb->store.get_chunk(id);
+      if (!c) return error_reply(pipeline::from_rag(c.error()));
+      return json_reply(200, pipeline::chunk_to_json(*c));
+    });
   }
   if (p == "/kb/reindex") {
     if (m != "POST") return method_not_allowed("POST");

@@ -4,6 +4,7 @@
 // buffer, never a thread.
 #include "llmaterial/daemon/server.hpp"
 
+#include <array>
 #include <sys/resource.h>
 
 #include <csignal>
@@ -532,6 +533,48 @@ struct server::impl {
   unsigned short port = 0;
   std::once_flag stopped;
 
+  // A refused connection, its 503 written: closing it at once with the client's request still
+  // unread would send a reset, which can destroy the reply before the client reads it. So it is
+  // half-closed and drained (discarding) until the client closes or a second passes; at most 64
+  // at a time (past that, closed at once: a flood gets resets).
+  std::atomic<int> refusing{0};
+  void refuse(tcp::socket socket) {
+    beast::error_code ignored;
+    socket.shutdown(tcp::socket::shutdown_send, ignored);
+    if (refusing.fetch_add(1) >= 64) {
+      refusing.fetch_sub(1);
+      socket.close(ignored);
+      return;
+    }
+    struct closing {
+      // The timer runs on the socket's strand: its close never races the drain's read.
+      closing(tcp::socket s, std::atomic<int>& n) : sock(std::move(s)), timer(sock.get_executor()), count(n) {}
+      ~closing() { count.fetch_sub(1); }
+      tcp::socket sock;
+      net::steady_timer timer;
+      std::atomic<int>& count;
+      std::array<char, 2048> buf{};
+    };
+    auto c = std::make_shared<closing>(std::move(socket), refusing);
+    c->timer.expires_after(std::chrono::seconds(1));
+    c->timer.async_wait([c](beast::error_code) {
+      beast::error_code e;
+      c->sock.close(e);
+    });
+    struct drain {
+      std::shared_ptr<closing> c;
+      void operator()(beast::error_code ec, std::size_t) {
+        if (ec) {
+          c->timer.cancel();
+          return;
+        }
+        c->sock.async_read_some(net::buffer(c->buf), drain{c});
+      }
+    };
+    c->sock.non_blocking(false, ignored);
+    c->sock.async_read_some(net::buffer(c->buf), drain{c});
+  }
+
   void accept() {
     acceptor->async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
       if (ec == net::error::operation_aborted || !acceptor->is_open()) return;
@@ -551,7 +594,7 @@ struct server::impl {
           beast::error_code ignored;
           socket.non_blocking(true, ignored);
           socket.write_some(net::buffer(busy), ignored);  // best effort: a short reply, never a wait
-          socket.close(ignored);
+          refuse(std::move(socket));
         } else {
           std::make_shared<http_session>(std::move(socket), state, routes, connections)->run();
         }

@@ -91,6 +91,7 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
     if (!thinking.empty()) settings.on_token("thinking", thinking);
     if (!content.empty()) splitter.feed(content, settings.on_token);
   };
+  if (settings.on_pass) settings.on_pass("reasoning");
   chat_request r1;
   r1.on_piece = forward;
   r1.messages = prompt.messages;
@@ -131,6 +132,7 @@ tl::expected<rag::identification, llm_error> attempt(const llm_settings& setting
   r2.deadline = deadline;
   r2.max_tokens = answer_reserve_tokens * 2;
 
+  if (settings.on_pass) settings.on_pass("answer");
   std::optional<rag::identification> id;
   std::string problem, last_text;
   const int tries = 1 + std::max(0, settings.max_retries_invalid);

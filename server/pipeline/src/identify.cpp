@@ -112,11 +112,18 @@ json identification_to_json(const identification_result& r) {
   return j;
 }
 
+json chunk_to_json(const rag::stored_chunk& c) {
+  json pages = json::array();
+  for (const auto& m : c.page_marks) pages.push_back({{"offset", m.offset}, {"page", m.page}});
+  return {{"chunk_id", c.id},     {"document", c.document}, {"page_start", c.page_start}, {"page_end", c.page_end},
+          {"heading", c.heading_path}, {"paged", c.paged},  {"pages", std::move(pages)},  {"text", c.text}};
+}
+
 json hit_to_json(const rag::hit& h, bool with_text) {
   const auto opt = [](const std::optional<int>& v) { return v ? json(*v) : json(nullptr); };
   json e = {{"document", h.chunk.document},
             {"chunk_id", h.chunk.id},
-            {"page", h.passage.page},
+            {"page", h.chunk.paged ? json(h.passage.page) : json(nullptr)},
             {"page_start", h.chunk.page_start},
             {"page_end", h.chunk.page_end},
             {"heading", h.chunk.heading_path},

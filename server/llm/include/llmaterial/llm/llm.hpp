@@ -55,6 +55,9 @@ struct llm_settings {
   /// "thinking" (Ollama `thinking`, `reasoning_content`, text inside `<think>` tags) or "answer".
   /// Called from the calling thread; may be empty.
   std::function<void(std::string_view channel, std::string_view text)> on_token;
+  /// Runtime hook: called before each pass with "reasoning" (the free pass) or "answer" (the
+  /// verdict under the schema, retries included), from the calling thread; may be empty.
+  std::function<void(std::string_view pass)> on_pass;
 };
 
 /// "ollama at http://127.0.0.1:11434 (model qwen3:8b)" — how messages name an endpoint.

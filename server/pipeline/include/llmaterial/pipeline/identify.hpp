@@ -80,10 +80,15 @@ result<identification_result> identify_measurement(const rag::measurement& m, kn
 nlohmann::json identification_to_json(const identification_result& r);
 
 /// One retrieval hit as JSON, the same in `retrieved`, `GET /kb/search` and `kb search --json`:
-/// document, chunk_id, page (that of the matched passage), page_start, page_end, heading, snippet
+/// document, chunk_id, page (the PDF page of the matched passage; null for Markdown and text), page_start, page_end, heading, snippet
 /// (the matched passage, terms in **…**), score, bm25_rank, vector_rank, fact_rank, fact_material
 /// (null where absent), and the chunk's whole `text` when `with_text`.
 nlohmann::json hit_to_json(const rag::hit& h, bool with_text);
+
+/// A stored chunk as JSON (GET /kb/chunks/{id}): chunk_id, document, page_start, page_end,
+/// heading, text, and `pages` — where the text moves to another page ([{offset, page}], byte
+/// offsets into text; empty for one page) — for PDFs; `paged` false for Markdown and text.
+nlohmann::json chunk_to_json(const rag::stored_chunk& c);
 
 /// Readable summary of an identification (material, category, confidence, steps, citations).
 std::string format_identification(const identification_result& r);
