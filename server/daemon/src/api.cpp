@@ -453,9 +453,12 @@ void api::handle(http_in in, reply_fn reply) {
     }
     boost::asio::post(s.workers, [&s, in = std::move(in), identify, async, reply]() mutable {
      try {
-      // Parsing the upload (multipart, sha256 of each input: tens of ms for megabytes) is CPU work:
+      // Parsing the upload (multipart, sha256 of each input: a few ms for megabytes) is CPU work:
       // it runs on the worker, never on an io thread.
+      const auto parse_start = std::chrono::steady_clock::now();
+      const double receive_ms = std::chrono::duration<double, std::milli>(parse_start - in.headers_at).count();
       auto req = parse_measurement(in, identify, s.settings);
+      const double parse_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - parse_start).count();
       std::string().swap(in.body);  // the parts hold their own copies: let the upload go
       if (!req) {
         s.jobs_in_flight.fetch_sub(1);
@@ -492,7 +495,8 @@ void api::handle(http_in in, reply_fn reply) {
         s.hub.broadcast("job", msg, final ? msg_priority::must_deliver : msg_priority::normal);
       };
       set_state("queued", "", nullptr, nullptr);
-      auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply]() {
+      auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply,
+                   receive_ms, parse_ms]() {
         const auto t0 = std::chrono::steady_clock::now();
         s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).dec();
         s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
@@ -552,6 +556,8 @@ void api::handle(http_in in, reply_fn reply) {
                             msg_priority::bulk);
           }
           json timings = pipeline::timings_to_json(a->timings);
+          timings["receive"] = receive_ms;  // headers → whole body (includes waiting for a worker)
+          timings["parse"] = parse_ms;      // multipart and the input hashes
           identification_record rec;
           rec.kind = identify ? "identify" : "analyze";
           if (identify) {

@@ -36,6 +36,8 @@ struct http_in {
   std::map<std::string, std::string> query;    ///< decoded query parameters (last one wins)
   std::string content_type;
   std::string body;
+  /// When the request's headers were read: the time until the body is whole is the upload's.
+  std::chrono::steady_clock::time_point headers_at = std::chrono::steady_clock::now();
 };
 
 struct http_reply {

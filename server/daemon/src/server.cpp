@@ -433,6 +433,7 @@ class http_session : public std::enable_shared_from_this<http_session> {
     in.content_type = std::string(req[http::field::content_type]);
     const bool authorized = api_.authorized(std::string(req[http::field::authorization]), std::string(req[http::field::cookie]));
     in.body = std::move(req.body());
+    in.headers_at = started_;
     const std::string method = in.method, path = in.path;
     if (!authorized) in.query["_public"] = "1";  // healthz without the token says only status and version
     auto self = shared_from_this();
