@@ -12,5 +12,5 @@ endif()
 
 # End-to-end load test of the daemon (a child `llmaterial serve`): docs/performance.md.
 add_executable(daemon_load load/daemon_load.cpp)
-target_link_libraries(daemon_load PRIVATE llmaterial_pipeline llmaterial_sim llmaterial_llm Boost::system Threads::Threads)
+target_link_libraries(daemon_load PRIVATE llmaterial_daemon llmaterial_pipeline llmaterial_sim llmaterial_llm Boost::system Threads::Threads)
 add_dependencies(daemon_load llmaterial)

@@ -28,6 +28,8 @@
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
+#include "llmaterial/daemon/server.hpp"
+
 #include "llmaterial/llm/http_client.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
 #include "llmaterial/pipeline/files.hpp"
@@ -106,6 +108,9 @@ int main(int argc, char** argv) {
     else if (a == "--clients") clients = std::stoi(argv[i + 1]);
     else if (a == "--ws") ws_clients = std::stoi(argv[i + 1]);
   }
+  // The in-process side runs with the allocator settings the daemon uses, so that the difference
+  // measured is what HTTP adds and not how memory is mapped.
+  daemon::tune_allocator_for_reuse();
   if (cli.empty()) {
     std::cerr << "usage: daemon_load --cli PATH/llmaterial [--requests N] [--clients C] [--ws W]\n";
     return 2;

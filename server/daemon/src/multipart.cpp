@@ -504,6 +504,12 @@ tl::expected<void, multipart_error> multipart_parser::feed(std::string_view byte
             const bool blank = len == 0 || (len == 1 && header_buf_[line_start_] == '\r');
             if (blank) {
               if (!end_of_headers()) return tl::unexpected(error_);
+              // Size the part's buffer once: its end is the next delimiter when this feed holds it
+              // (a whole body handed in at once), else what this feed still holds. Growing a
+              // multi-megabyte string by doubling costs a copy and fresh page faults per step.
+              const std::string_view rest = bytes.substr(i);
+              const std::size_t end = rest.find(delimiter_);
+              parts_.back().data.reserve(end == std::string_view::npos ? rest.size() : end);
             } else {
               line_start_ = header_buf_.size();
             }

@@ -5,6 +5,7 @@
 #include "llmaterial/daemon/server.hpp"
 
 #include <array>
+#include <malloc.h>
 #include <sys/resource.h>
 
 #include <csignal>
@@ -611,8 +612,14 @@ server::~server() { stop(); }
 
 unsigned short server::port() const noexcept { return impl_->port; }
 
+void tune_allocator_for_reuse() noexcept {
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);   // the largest glibc allows on 64-bit (HEAP_MAX_SIZE / 2)
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
+
 pipeline::result<std::unique_ptr<server>> server::start(daemon_settings settings) {
   using pipeline::error_kind;
+  tune_allocator_for_reuse();
   std::error_code fec;
   std::filesystem::create_directories(settings.data_dir, fec);
   if (fec) return pipeline::fail(error_kind::io, "cannot create the data directory: " + fec.message(), settings.data_dir.string());

@@ -13,6 +13,14 @@
 
 namespace llmaterial::daemon {
 
+/// Tells the C allocator to keep freed blocks for reuse instead of returning them to the kernel
+/// (mmap threshold 32 MiB, trim threshold 256 MiB). A request's buffers (uploads, radar cubes:
+/// megabytes each) then reuse memory already mapped; otherwise every request page-faults its
+/// buffers in afresh, which on a virtual machine is most of the decode time (36 → 1.3 ms for the
+/// demo's 6 MiB). The cost: RSS stays at the peak working set (docs/performance.md). Called by
+/// server::start; process-wide and idempotent.
+void tune_allocator_for_reuse() noexcept;
+
 class server {
  public:
   /// Opens the stores, binds and starts accepting. Errors: io (cannot bind: the message names the
