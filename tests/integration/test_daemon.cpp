@@ -573,6 +573,43 @@ struct ws_reader {
   }
 };
 
+TEST_F(Daemon, AsyncUploadsAreListedWithTheirStatusUntilStoredAndFailuresKeepTheirError) {
+  const std::string doc = "# Cordierite\n\nCordierite (category ceramic) has a relative permittivity of about 4.5 to 5.3 at 60 GHz.\n";
+  auto r = post_form("/kb/documents?async=true", form().file("file", "cordierite.md", doc).file("file", "junk.bin", std::string(64, '\0')));
+  ASSERT_EQ(r.status, 202) << r.raw;
+  ASSERT_EQ(r.body["documents"].size(), 2u);
+  EXPECT_EQ(r.body["documents"][0]["name"], "cordierite.md");
+  EXPECT_EQ(r.body["documents"][0]["status"], "queued");
+  EXPECT_TRUE(r.body["documents"][0]["id"].is_null());
+  // GET answers at once (not behind the ingest) and shows each upload until it is stored or failed.
+  json stored, failed;
+  for (int i = 0; i < 200 && (stored.is_null() || failed.is_null()); ++i) {
+    auto list = call("GET", "/kb/documents");
+    ASSERT_EQ(list.status, 200) << list.raw;
+    for (const auto& d : list.body["documents"]) {
+      const std::string st = d["status"].get<std::string>();
+      EXPECT_TRUE(st == "queued" || st == "parsing" || st == "chunking" || st == "embedding" || st == "indexing" ||
+                  st == "indexed" || st == "failed") << d;
+      if (d["name"] == "cordierite.md" && st == "indexed") stored = d;
+      if (d["name"] == "junk.bin" && st == "failed") failed = d;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  ASSERT_FALSE(stored.is_null());
+  EXPECT_TRUE(stored["id"].is_number());
+  EXPECT_EQ(call("GET", "/kb/documents/" + std::to_string(stored["id"].get<long long>())).body["name"], "cordierite.md");
+  ASSERT_FALSE(failed.is_null());
+  EXPECT_TRUE(failed["id"].is_null());
+  EXPECT_EQ(failed["error"]["type"], "invalid_document") << failed;
+  // The document is searchable, and each name is listed once.
+  EXPECT_EQ(call("GET", "/kb/search?q=cordierite&k=1").body["hits"][0]["document"], "cordierite.md");
+  int seen = 0;
+  const auto after = call("GET", "/kb/documents");
+  for (const auto& d : after.body["documents"]) seen += d["name"] == "cordierite.md";
+  EXPECT_EQ(seen, 1);
+  EXPECT_EQ(call("POST", "/kb/documents?async=maybe", "x", "multipart/form-data; boundary=b").status, 400);
+}
+
 class DaemonLlm : public Daemon {
  protected:
   void SetUp() override {}  // started by each test with its endpoint

@@ -33,8 +33,17 @@ function renderDocs() {
     if (h) {
       info.append(el('div', { class: 'dhit', text: `retrieved: ${h.map((r) => `chunk ${r.chunk_id}${r.page ? ` p. ${r.page}` : ''} (#${r.fused}; BM25 ${rank(r.bm25_rank)} · vector ${rank(r.vector_rank)} · fact ${rank(r.fact_rank)})${state.lastCitedIds.has(r.chunk_id) ? ', cited' : ''}`).join('; ')}` }));
     }
-    const meta = el('div', { class: 'dmeta', text: `${d.format} · ${plural(d.pages, 'page')} · ${plural(d.chunks, 'chunk')}` });
     const err = el('p', { class: 'error derr', role: 'alert' });
+    if (d.id === null || d.id === undefined) {
+      // Not stored (yet): an upload still being ingested, or one that failed (the daemon keeps the
+      // last failures with their error).
+      const failed = d.status === 'failed';
+      const progress = d.total ? ` ${d.done}/${d.total}` : '';
+      const meta = el('div', { class: 'dmeta', text: failed ? 'not stored' : `${d.status}${progress}…` });
+      if (failed) err.textContent = `Upload failed: ${d.error?.message || 'unknown error'}`;
+      return el('li', { class: failed ? 'pending failed' : 'pending', 'data-upload-status': d.status }, info, meta, err);
+    }
+    const meta = el('div', { class: 'dmeta', text: `${d.format} · ${plural(d.pages, 'page')} · ${plural(d.chunks, 'chunk')}` });
     let action;
     if (d.builtin) {
       action = el('span', { class: 'badge', title: 'shipped with LLMaterial; loaded at every start, cannot be deleted', text: 'shipped' });

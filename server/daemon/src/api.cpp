@@ -300,6 +300,21 @@ json document_json(const rag::document_info& d) {
               {"content_hash", d.content_hash}};
 }
 
+}  // namespace
+
+void refresh_catalog(daemon_state& s) {
+  auto docs = s.kb->store.list_documents();
+  if (!docs) {
+    spdlog::warn("listing the knowledge base for GET /kb/documents failed: {}", docs.error().message);
+    return;  // the previous list stays
+  }
+  std::vector<json> list;
+  for (const auto& d : *docs) list.push_back(document_json(d));
+  s.catalog.set_stored(std::move(list));
+}
+
+namespace {
+
 error from_store(const store_error& e) {
   switch (e.what) {
     case store_error::kind::not_found: return {error_kind::not_found, e.message, ""};
@@ -678,77 +693,113 @@ void api::handle(http_in in, reply_fn reply) {
 
   // ---- knowledge base
   if (p == "/kb/documents") {
-    if (m == "GET") {
-      return on_db([&s]() {
-        auto docs = s.kb->store.list_documents();
-        if (!docs) return error_reply(pipeline::from_rag(docs.error()));
-        json list = json::array();
-        for (const auto& d : *docs) list.push_back(document_json(d));
-        return json_reply(200, {{"documents", list}});
-      });
-    }
+    if (m == "GET") return reply(json_reply(200, {{"documents", s.catalog.list()}}));  // never waits for an ingest
     if (m != "POST") return method_not_allowed("GET, POST");
-    auto parts = parse_multipart(in.body, in.content_type);
-    if (!parts) return reply(error_reply({error_kind::invalid_argument, "send multipart/form-data with one or more 'file' fields: " + parts.error().message, ""}));
-    auto files = std::make_shared<std::vector<multipart_part>>();
-    for (auto& part : *parts) {
-      if (part.name != "file") return reply(error_reply({error_kind::invalid_argument, "unknown form field '" + part.name + "' (upload files as 'file')", ""}));
-      if (!part.filename || part.filename->empty()) return reply(error_reply({error_kind::invalid_argument, "each 'file' field needs a filename", ""}));
-      files->push_back(std::move(part));
+    bool async = false;
+    if (in.query.count("async")) {
+      const std::string& a = in.query["async"];
+      if (a != "true" && a != "false" && a != "1" && a != "0")
+        return reply(error_reply({error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", p}));
+      async = a == "true" || a == "1";
     }
-    if (files->empty()) return reply(error_reply({error_kind::invalid_argument, "no 'file' field in the upload", ""}));
-    // One transaction per document on the database thread; a bad file is reported and the others go on.
-    return on_db([&s, files]() {
-      json results = json::array();
-      bool any_ok = false;
-      std::optional<error> first_failure;
-      const int total = static_cast<int>(files->size());
-      int done = 0;
-      for (const auto& f : *files) {
-        const std::string name = fs::path(*f.filename).filename().string();
-        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "queued"}, {"file", done + 1}, {"files", total}}, msg_priority::normal);
-        // parsing → chunking → embedding (chunks done / total) → indexing, then indexed or failed.
-        auto stage = [&s, &name, done, total](std::string_view st, std::size_t n, std::size_t of) {
-          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", st}, {"done", n}, {"total", of}, {"file", done + 1}, {"files", total}},
-                          msg_priority::normal);
-        };
-        auto r = pipeline::add_document(*s.kb, {reinterpret_cast<const std::byte*>(f.data.data()), f.data.size()}, name, stage);
-        ++done;
-        if (!r) {
-          if (!first_failure) first_failure = r.error();
-          s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "failed"}, {"file", done}, {"files", total},
-                                          {"error", error_json(r.error())}}, msg_priority::must_deliver);
-          results.push_back({{"name", name}, {"status", "failed"}, {"error", error_json(r.error())}});
-          continue;
+    if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
+    // An upload is a job like an analysis: it counts against max_jobs, and stop() waits for it.
+    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
+      s.jobs_in_flight.fetch_sub(1);
+      return reply(error_reply({error_kind::unavailable,
+                                "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
+    }
+    // The multipart parse (megabytes of PDF) on a worker, the ingest on the database thread.
+    boost::asio::post(s.workers, [&s, in = std::move(in), async, reply]() mutable {
+      auto done_with = [&s, reply](http_reply r) {
+        reply(std::move(r));
+        s.jobs_in_flight.fetch_sub(1);
+      };
+      try {
+        auto parts = parse_multipart(in.body, in.content_type);
+        std::string().swap(in.body);
+        if (!parts)
+          return done_with(error_reply({error_kind::invalid_argument, "send multipart/form-data with one or more 'file' fields: " + parts.error().message, ""}));
+        auto files = std::make_shared<std::vector<multipart_part>>();
+        for (auto& part : *parts) {
+          if (part.name != "file") return done_with(error_reply({error_kind::invalid_argument, "unknown form field '" + part.name + "' (upload files as 'file')", ""}));
+          if (!part.filename || part.filename->empty()) return done_with(error_reply({error_kind::invalid_argument, "each 'file' field needs a filename", ""}));
+          files->push_back(std::move(part));
         }
-        any_ok = true;
-        json d = document_json(r->document);
-        d["result"] = r->result == rag::ingest_report::outcome::added ? "added" : r->result == rag::ingest_report::outcome::replaced ? "replaced" : "unchanged";
-        d["warnings"] = r->warnings;
-        s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "indexed"}, {"file", done}, {"files", total}, {"id", r->document.id},
-                                        {"chunks", r->document.chunks}}, msg_priority::must_deliver);
-        results.push_back(std::move(d));
+        if (files->empty()) return done_with(error_reply({error_kind::invalid_argument, "no 'file' field in the upload", ""}));
+        auto keys = std::make_shared<std::vector<std::uint64_t>>();
+        json queued = json::array();
+        for (const auto& f : *files) {
+          const std::string name = fs::path(*f.filename).filename().string();
+          keys->push_back(s.catalog.queued(name));
+          queued.push_back({{"id", nullptr}, {"name", name}, {"status", "queued"}});
+        }
+        if (async) reply(json_reply(202, {{"documents", queued}}));
+        // One transaction per document on the database thread; a bad file is reported and the others go on.
+        boost::asio::post(s.db_thread, [&s, files, keys, async, reply]() {
+          http_reply rep;
+          try {
+            json results = json::array();
+            bool any_ok = false;
+            std::optional<error> first_failure;
+            const int total = static_cast<int>(files->size());
+            int done = 0;
+            for (const auto& f : *files) {
+              const std::string name = fs::path(*f.filename).filename().string();
+              const std::uint64_t key = (*keys)[static_cast<std::size_t>(done)];
+              s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "queued"}, {"file", done + 1}, {"files", total}}, msg_priority::normal);
+              // parsing → chunking → embedding (chunks done / total) → indexing, then indexed or failed.
+              auto stage = [&s, &name, key, done, total](std::string_view st, std::size_t n, std::size_t of) {
+                s.catalog.stage(key, st, n, of);
+                s.hub.broadcast("kb_progress", {{"document", name}, {"stage", st}, {"done", n}, {"total", of}, {"file", done + 1}, {"files", total}},
+                                msg_priority::normal);
+              };
+              auto r = pipeline::add_document(*s.kb, {reinterpret_cast<const std::byte*>(f.data.data()), f.data.size()}, name, stage);
+              ++done;
+              if (!r) {
+                if (!first_failure) first_failure = r.error();
+                s.catalog.failed(key, error_json(r.error()));
+                s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "failed"}, {"file", done}, {"files", total},
+                                                {"error", error_json(r.error())}}, msg_priority::must_deliver);
+                results.push_back({{"name", name}, {"status", "failed"}, {"error", error_json(r.error())}});
+                continue;
+              }
+              any_ok = true;
+              refresh_catalog(s);  // before the entry goes: the document is never missing from the list
+              s.catalog.finished(key);
+              json d = document_json(r->document);
+              d["result"] = r->result == rag::ingest_report::outcome::added ? "added" : r->result == rag::ingest_report::outcome::replaced ? "replaced" : "unchanged";
+              d["warnings"] = r->warnings;
+              s.hub.broadcast("kb_progress", {{"document", name}, {"stage", "indexed"}, {"file", done}, {"files", total}, {"id", r->document.id},
+                                              {"chunks", r->document.chunks}}, msg_priority::must_deliver);
+              results.push_back(std::move(d));
+            }
+            // All failed: the first failure's status and error; some failed: 201 with each file's outcome.
+            if (!any_ok) {
+              rep = error_reply(*first_failure);
+              json body = json::parse(rep.body);
+              body["documents"] = results;
+              rep.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+            } else {
+              rep = json_reply(201, {{"documents", results}});
+            }
+          } catch (const std::exception& e) {
+            for (auto k : *keys) s.catalog.failed(k, {{"type", "internal"}, {"message", e.what()}});
+            rep = error_reply({error_kind::internal, e.what(), ""});
+          }
+          if (!async) reply(std::move(rep));
+          s.jobs_in_flight.fetch_sub(1);
+        });
+      } catch (const std::exception& e) {
+        done_with(error_reply({error_kind::internal, e.what(), ""}));
       }
-      // All failed: the first failure's status and error; some failed: 201 with each file's outcome.
-      if (!any_ok) {
-        http_reply rep = error_reply(*first_failure);
-        json body = json::parse(rep.body);
-        body["documents"] = results;
-        rep.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
-        return rep;
-      }
-      return json_reply(201, {{"documents", results}});
     });
+    return;
   }
   if (auto id = id_from(p, "/kb/documents/")) {
     if (m == "GET") {
-      return on_db([&s, id = *id]() {
-        auto docs = s.kb->store.list_documents();
-        if (!docs) return error_reply(pipeline::from_rag(docs.error()));
-        for (const auto& d : *docs)
-          if (d.id == id) return json_reply(200, document_json(d));
-        return error_reply({error_kind::not_found, "no document " + std::to_string(id), "/kb/documents"});
-      });
+      if (auto d = s.catalog.stored(*id)) return reply(json_reply(200, *d));
+      return reply(error_reply({error_kind::not_found, "no document " + std::to_string(*id), "/kb/documents"}));
     }
     if (m == "DELETE") {
       return on_db([&s, id = *id]() {
@@ -761,6 +812,7 @@ void api::handle(http_in in, reply_fn reply) {
                                 "/kb/documents"});
         auto r = s.kb->store.remove_document(id);
         if (!r) return error_reply(pipeline::from_rag(r.error()));
+        refresh_catalog(s);
         return json_reply(200, {{"deleted", id}});
       });
     }

@@ -1,6 +1,7 @@
 #pragma once
 // Private to llmaterial_daemon: what the transport (server.cpp: Beast sessions) and the API
 // (api.cpp: routes) share. The API never sees a socket; the transport never sees a pipeline type.
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -13,6 +14,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <boost/asio/post.hpp>
@@ -104,6 +106,82 @@ struct job {
   nlohmann::json error;
 };
 
+/// What GET /kb/documents answers without waiting for the database thread (which may be busy
+/// ingesting): the stored documents as of the last write, and the uploads not stored (yet) —
+/// queued, in one of the ingest stages, or failed (the last 20 failures, with their error).
+/// Thread-safe. The stored list is refreshed on the database thread after every write.
+class kb_catalog {
+ public:
+  struct upload {
+    std::uint64_t key = 0;
+    std::string name;
+    std::string status = "queued";  ///< queued | parsing | chunking | embedding | indexing | failed
+    std::size_t done = 0, total = 0;
+    nlohmann::json error;           ///< {type, message} when failed
+  };
+  void set_stored(std::vector<nlohmann::json> docs) {
+    std::lock_guard lk(mu_);
+    stored_ = std::move(docs);
+  }
+  std::uint64_t queued(const std::string& name) {
+    std::lock_guard lk(mu_);
+    // A new upload of a name replaces that name's earlier failure.
+    std::erase_if(uploads_, [&](const upload& u) { return u.name == name && u.status == "failed"; });
+    upload u;
+    u.key = ++next_;
+    u.name = name;
+    uploads_.push_back(std::move(u));
+    return next_;
+  }
+  void stage(std::uint64_t key, std::string_view status, std::size_t done, std::size_t total) {
+    std::lock_guard lk(mu_);
+    for (auto& u : uploads_)
+      if (u.key == key) u.status = status, u.done = done, u.total = total;
+  }
+  /// Stored (it is in the stored list from now on) or unchanged: the entry goes.
+  void finished(std::uint64_t key) {
+    std::lock_guard lk(mu_);
+    std::erase_if(uploads_, [&](const upload& u) { return u.key == key; });
+  }
+  void failed(std::uint64_t key, nlohmann::json error) {
+    std::lock_guard lk(mu_);
+    for (auto& u : uploads_)
+      if (u.key == key) u.status = "failed", u.error = std::move(error);
+    std::size_t failures = 0;
+    for (auto it = uploads_.rbegin(); it != uploads_.rend(); ++it) failures += it->status == "failed";
+    while (failures > 20) {  // bounded: the oldest failures go first
+      auto it = std::find_if(uploads_.begin(), uploads_.end(), [](const upload& u) { return u.status == "failed"; });
+      uploads_.erase(it);
+      --failures;
+    }
+  }
+  /// Stored documents (id order), then the uploads not stored, oldest first.
+  nlohmann::json list() const {
+    std::lock_guard lk(mu_);
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto& d : stored_) out.push_back(d);
+    for (const auto& u : uploads_) {
+      nlohmann::json e = {{"id", nullptr}, {"name", u.name}, {"status", u.status}};
+      if (u.total > 0) e["done"] = u.done, e["total"] = u.total;
+      if (u.status == "failed") e["error"] = u.error;
+      out.push_back(std::move(e));
+    }
+    return out;
+  }
+  std::optional<nlohmann::json> stored(long long id) const {
+    std::lock_guard lk(mu_);
+    for (const auto& d : stored_)
+      if (d.value("id", -1LL) == id) return d;
+    return std::nullopt;
+  }
+
+ private:
+  mutable std::mutex mu_;
+  std::vector<nlohmann::json> stored_;
+  std::deque<upload> uploads_;
+  std::uint64_t next_ = 0;
+};
+
 /// The daemon's shared state (owned by server::impl).
 struct daemon_state {
   daemon_settings settings;
@@ -113,6 +191,7 @@ struct daemon_state {
   boost::asio::thread_pool probe_thread{1};  ///< /healthz's LLM probe: never behind DSP jobs, never on SQLite
   std::optional<pipeline::knowledge_base> kb;   ///< touched only on db_thread
   std::optional<history_store> history;         ///< touched only on db_thread
+  kb_catalog catalog;                           ///< GET /kb/documents, without the database thread
   pipeline::reasoner reason;
   metrics_registry metrics;
   ws_hub hub;
@@ -131,6 +210,9 @@ struct daemon_state {
   template <class Fn>
   auto on_db(Fn fn) { return run_on(db_thread.get_executor(), std::move(fn)); }
 };
+
+/// Re-reads the stored documents into s.catalog. On the database thread only.
+void refresh_catalog(daemon_state& s);
 
 /// The routes (api.cpp). handle() runs on an io thread and never blocks: work goes to the pools.
 class api {

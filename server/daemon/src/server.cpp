@@ -647,6 +647,7 @@ pipeline::result<std::unique_ptr<server>> server::start(daemon_settings settings
     auto kb = pipeline::open_knowledge_base(st.settings.kb, rag::make_builtin_embedder());
     if (!kb) return tl::unexpected(kb.error());
     st.kb = std::move(*kb);
+    refresh_catalog(st);
     return {};
   });
   if (!opened) return tl::unexpected(opened.error());
