@@ -10,6 +10,11 @@ add_library(llmaterial_dsp
   src/geometry.cpp
   src/capture_codec.cpp
   src/frame_processor.cpp
+  src/frame_processor_run.cpp
+  src/frame_processor_detect.cpp
+  src/frame_processor_measure.cpp
+  src/frame_processor_angle.cpp
+  src/frame_processor_kernels.cpp
   src/cfar.cpp
   src/beamforming.cpp
   src/target_detector.cpp
