@@ -610,6 +610,35 @@ TEST_F(Daemon, AsyncUploadsAreListedWithTheirStatusUntilStoredAndFailuresKeepThe
   EXPECT_EQ(call("POST", "/kb/documents?async=maybe", "x", "multipart/form-data; boundary=b").status, 400);
 }
 
+TEST_F(Daemon, OpenApiDescribesExactlyTheRoutesTheDaemonServes) {
+  auto spec = call("GET", "/openapi.json");
+  ASSERT_EQ(spec.status, 200) << spec.raw.substr(0, 200);
+  EXPECT_EQ(spec.body["openapi"].get<std::string>().rfind("3.1", 0), 0u);
+  // Every route api.cpp dispatches on is documented (keep this list in step with api.cpp) …
+  const std::vector<std::string> routes = {"/analyze", "/identify", "/jobs/{id}", "/identifications", "/identifications/{id}",
+                                           "/kb/documents", "/kb/documents/{id}", "/kb/chunks/{id}", "/kb/reindex", "/kb/search",
+                                           "/calibrations", "/calibrations/active", "/calibrations/{id}", "/login", "/healthz",
+                                           "/metrics", "/openapi.json", "/ws", "/"};
+  for (const auto& r : routes) EXPECT_TRUE(spec.body["paths"].contains(r)) << r << " is served but not in openapi.json";
+  // … and every documented operation exists: it is answered by its route, not by "no such route"
+  // or 405 (an unknown id may well be 404 — from the route, saying what is missing).
+  for (const auto& [path, ops] : spec.body["paths"].items()) {
+    std::string concrete = path;
+    for (const std::string param : {"{id}", "{file}"})
+      if (const auto at = concrete.find(param); at != std::string::npos) concrete.replace(at, param.size(), param == "{id}" ? "999999" : "index.html");
+    for (const auto& [method, op] : ops.items()) {
+      std::string m = method;
+      for (auto& c : m) c = char(std::toupper(static_cast<unsigned char>(c)));
+      if (m != "GET" && m != "POST" && m != "PUT" && m != "DELETE" && m != "HEAD") continue;
+      if (path == "/ws" || m == "HEAD") continue;  // an upgrade / no body: each tested with its own client elsewhere
+      auto r = call(m, concrete, m == "GET" || m == "HEAD" || m == "DELETE" ? "" : "{}");
+      EXPECT_NE(r.status, 405) << m << " " << concrete << ": " << r.raw.substr(0, 200);
+      EXPECT_EQ(r.raw.find("no such route"), std::string::npos) << m << " " << concrete << ": " << r.raw.substr(0, 200);
+      EXPECT_NE(r.status, 0) << m << " " << concrete;
+    }
+  }
+}
+
 class DaemonLlm : public Daemon {
  protected:
   void SetUp() override {}  // started by each test with its endpoint

@@ -6,9 +6,13 @@ import { state } from './state.mjs';
 import { refreshHealth } from './health.mjs';
 import { mmToM } from './source.mjs';
 
+let calSeq = 0;  // only the latest of overlapping refreshes paints (see health.mjs)
+
 export async function refreshCalibrations() {
+  const mine = ++calSeq;
   try {
     const r = await api('GET', '/calibrations');
+    if (mine !== calSeq) return;
     state.calibrations = r.calibrations || [];
     state.activeCalibration = r.active;
     $('cal-error').textContent = '';

@@ -3,9 +3,15 @@ import { api } from './api.mjs';
 import { $, el } from './dom.mjs';
 import { state } from './state.mjs';
 
+// Refreshes can overlap (a WebSocket event and a button both ask); only the latest one issued may
+// paint, so an answer from before a change never overwrites one from after it.
+let healthSeq = 0;
+
 export async function refreshHealth() {
+  const mine = ++healthSeq;
   try {
     const h = await api('GET', '/healthz');
+    if (mine !== healthSeq) return;
     state.health = h;
     $('hz-error').hidden = true;
     $('hz-version').textContent = h.version ? `v${h.version}` : '—';

@@ -5,9 +5,13 @@ import { $, el, plural } from './dom.mjs';
 import { state } from './state.mjs';
 import { refreshHealth } from './health.mjs';
 
+let docsSeq = 0;  // only the latest of overlapping refreshes paints (see health.mjs)
+
 export async function refreshDocs() {
+  const mine = ++docsSeq;
   try {
     const r = await api('GET', '/kb/documents');
+    if (mine !== docsSeq) return;
     state.docs = r.documents || [];
     $('kb-list-error').textContent = '';
     renderDocs();
