@@ -390,6 +390,27 @@ void api::handle(http_in in, reply_fn reply) {
     });
   };
 
+  // A job's admission (analyze, identify, a knowledge upload), on the io thread before anything is
+  // queued, so that what waits is bounded by max_jobs: the ?async flag read, a stopping daemon
+  // refused, and one slot of jobs_in_flight taken (the job gives it back when it ends; stop()
+  // waits for them). Returns whether the client asked for async.
+  auto admit_job = [&s](http_in& req) -> pipeline::result<bool> {
+    bool async = false;
+    if (req.query.count("async")) {
+      const std::string& a = req.query["async"];
+      if (a != "true" && a != "false" && a != "1" && a != "0")
+        return tl::unexpected(error{error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", req.path});
+      async = a == "true" || a == "1";
+    }
+    if (s.stopping) return tl::unexpected(error{error_kind::unavailable, "the daemon is shutting down", ""});
+    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
+      s.jobs_in_flight.fetch_sub(1);
+      return tl::unexpected(error{error_kind::unavailable,
+                                  "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""});
+    }
+    return async;
+  };
+
   // ---- health and metrics
   if (p == "/healthz") {
     if (m != "GET" && m != "HEAD") return method_not_allowed("GET, HEAD");
@@ -452,21 +473,9 @@ void api::handle(http_in in, reply_fn reply) {
   if (p == "/analyze" || p == "/identify") {
     if (m != "POST") return method_not_allowed("POST");
     const bool identify = p == "/identify";
-    bool async = false;
-    if (in.query.count("async")) {
-      const std::string& a = in.query["async"];
-      if (a != "true" && a != "false" && a != "1" && a != "0")
-        return reply(error_reply({error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", p}));
-      async = a == "true" || a == "1";
-    }
-    if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
-    // Admission on the io thread, before anything is queued: what waits is bounded by max_jobs.
-    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
-      s.jobs_in_flight.fetch_sub(1);
-      return reply(error_reply({error_kind::unavailable,
-                                "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
-    }
-    boost::asio::post(s.workers, [&s, in = std::move(in), identify, async, reply]() mutable {
+    const auto async = admit_job(in);
+    if (!async) return reply(error_reply(async.error()));
+    boost::asio::post(s.workers, [&s, in = std::move(in), identify, async = *async, reply]() mutable {
      try {
       // Parsing the upload (multipart, sha256 of each input: a few ms for megabytes) is CPU work:
       // it runs on the worker, never on an io thread.
@@ -695,22 +704,11 @@ void api::handle(http_in in, reply_fn reply) {
   if (p == "/kb/documents") {
     if (m == "GET") return reply(json_reply(200, {{"documents", s.catalog.list()}}));  // never waits for an ingest
     if (m != "POST") return method_not_allowed("GET, POST");
-    bool async = false;
-    if (in.query.count("async")) {
-      const std::string& a = in.query["async"];
-      if (a != "true" && a != "false" && a != "1" && a != "0")
-        return reply(error_reply({error_kind::invalid_argument, "async must be true or false (got '" + a.substr(0, 20) + "')", p}));
-      async = a == "true" || a == "1";
-    }
-    if (s.stopping) return reply(error_reply({error_kind::unavailable, "the daemon is shutting down", ""}));
     // An upload is a job like an analysis: it counts against max_jobs, and stop() waits for it.
-    if (s.jobs_in_flight.fetch_add(1) >= s.settings.max_jobs) {
-      s.jobs_in_flight.fetch_sub(1);
-      return reply(error_reply({error_kind::unavailable,
-                                "too many jobs in flight (" + std::to_string(s.settings.max_jobs) + ", max_jobs); retry shortly", ""}));
-    }
+    const auto async = admit_job(in);
+    if (!async) return reply(error_reply(async.error()));
     // The multipart parse (megabytes of PDF) on a worker, the ingest on the database thread.
-    boost::asio::post(s.workers, [&s, in = std::move(in), async, reply]() mutable {
+    boost::asio::post(s.workers, [&s, in = std::move(in), async = *async, reply]() mutable {
       auto done_with = [&s, reply](http_reply r) {
         reply(std::move(r));
         s.jobs_in_flight.fetch_sub(1);
