@@ -55,6 +55,10 @@ function onToken(m) {
     $('thinking').append(m.text);
     $('thinking-count').textContent = `(${$('thinking').textContent.length} characters, streaming)`;
     $('thinking').scrollTop = $('thinking').scrollHeight;
+  } else if (m.pass === 'answer') {
+    // The verdict pass streams the JSON answer: kept in the raw stream, not shown as prose (the
+    // verdict's own reasoning steps replace the prose when the result arrives).
+    $('answer-raw').append(m.text);
   } else {
     if (!state.answerStarted) {
       state.answerStarted = true;

@@ -22,6 +22,7 @@ export async function refreshHealth() {
     $('flow-docs').textContent = h.documents ?? '—';
     $('flow-chunks').textContent = h.chunks ?? '—';
     if (llm.backend && llm.backend !== state.backend) setBackend(llm.backend, llm.reachable);
+    if (llm.model && !$('model').value) $('model').placeholder = `${llm.model} (the daemon's)`;
   } catch (err) {
     $('hz-error').textContent = `Cannot read the daemon's status: ${err.message}`;
     $('hz-error').hidden = false;
