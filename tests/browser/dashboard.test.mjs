@@ -174,6 +174,12 @@ describe('dashboard', () => {
       assert.match(await page.textContent('#thinking'), /Let me compare/, 'the thinking channel is shown');
       assert.equal(await page.$eval('#thinking-box', (d) => d.open), false, 'the thinking is folded once the answer comes');
       assert.match(await page.textContent('#answer'), /\[chunk \d+\]/, 'the reasoning steps cite chunks');
+      // a retrieved chunk opens whole (GET /kb/chunks/{id}), cited or not
+      const firstRetrieved = result.identification.retrieved[0];
+      await page.click(`#retrieved button[aria-label^="Open chunk ${firstRetrieved.chunk_id} "]`);
+      await page.waitForFunction(() => document.getElementById('chunk-dialog').open && document.getElementById('chunk-text').textContent.length > 20);
+      assert.match(await page.textContent('#chunk-title'), new RegExp(`chunk ${firstRetrieved.chunk_id}$`));
+      await page.click('#chunk-close');
       assert.match(await page.textContent('[data-testid="param-range_m"] .value'), /^0\.7\d+ m$/, 'range shows its unit');
       assert.match(await page.textContent('[data-testid="param-snr_db"] .value'), /^\d+\.\d dB$/);
       assert.match(await page.textContent('[data-testid="param-fresnel_coefficient"] .ci'), /^68 %: 0\.\d+ – 0\.\d+$/, 'with its 68 % interval');

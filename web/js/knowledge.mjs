@@ -184,6 +184,23 @@ export async function search(e) {
   });
 }
 
+// Any retrieved chunk, cited or not, whole: GET /kb/chunks/{id}, in the citations' dialog.
+async function openStoredChunk(r, opener) {
+  const d = $('chunk-dialog');
+  $('chunk-title').textContent = `${r.document} — chunk ${r.chunk_id}`;
+  try {
+    const c = await api('GET', `/kb/chunks/${r.chunk_id}`);
+    $('chunk-meta').textContent = !c.paged ? 'Markdown or text document: no page numbers.'
+      : `Pages ${c.page_start}–${c.page_end}${r.page ? `; the query matched on page ${r.page}` : ''}.`;
+    setMarkdown($('chunk-text'), c.text || '(no text)');
+  } catch (err) {
+    $('chunk-meta').textContent = `Cannot open the chunk: ${err.message} (the document may have been replaced or removed).`;
+    $('chunk-text').replaceChildren();
+  }
+  d.showModal();
+  d.addEventListener('close', () => opener && opener.focus(), { once: true });
+}
+
 export function renderRetrieved(idn) {
   const box = $('retrieved');
   const retrieved = idn.rag ? (idn.retrieved || []) : [];
@@ -203,7 +220,8 @@ export function renderRetrieved(idn) {
       el('td', { text: String(i + 1) }),
       el('td', { class: 'doc', title: r.document, text: r.document }),
       el('td', { text: r.page ?? '—' }),
-      el('td', { text: String(r.chunk_id) }),
+      el('td', {}, el('button', { type: 'button', class: 'linkish', 'aria-haspopup': 'dialog', 'aria-label': `Open chunk ${r.chunk_id} of ${r.document}`,
+        text: String(r.chunk_id), onclick: (e) => openStoredChunk(r, e.currentTarget) })),
       el('td', { text: Number(r.score).toFixed(4) }),
       el('td', { text: rank(r.bm25_rank) }),
       el('td', { text: rank(r.vector_rank) }),
