@@ -47,8 +47,8 @@ void blocks_portable(std::uint32_t* h_, const std::uint8_t* p, std::size_t n) no
 }
 
 // The same compression with the x86 SHA extensions (Intel SHA-NI: sha256rnds2 does two rounds,
-// sha256msg1/msg2 the message schedule), about 10× faster: input hashes of a 6 MB upload cost
-// ~3 ms instead of ~30. The state is kept as ABEF/CDGH, the layout sha256rnds2 works on.
+// sha256msg1/msg2 the message schedule): the 6 MiB of a demo upload's inputs hash in 4.4 ms
+// instead of ~28 (measured on this project's 2-core machine; docs/performance.md). The state is kept as ABEF/CDGH, the layout sha256rnds2 works on.
 __attribute__((target("sha,sse4.1,ssse3"))) void blocks_shani(std::uint32_t* state, const std::uint8_t* p,
                                                               std::size_t n) noexcept {
   const __m128i byte_swap = _mm_set_epi64x(0x0c0d0e0f08090a0bLL, 0x0405060700010203LL);
@@ -97,17 +97,23 @@ const blocks_fn k_blocks = pick_blocks();
 
 }  // namespace
 
-namespace testing {
-bool sha256_uses_cpu_extensions() noexcept { return k_blocks == blocks_shani; }
-std::string sha256_portable_hex(std::span<const std::byte> data) {
-  sha256 s(sha256::portable_tag{});
+namespace {
+std::string hex_of(sha256 s, std::span<const std::byte> data) {
   s.update(data);
-  const auto d = s.finish();
+  const auto digest = s.finish();
   static constexpr char hex[] = "0123456789abcdef";
   std::string out(64, '0');
-  for (int i = 0; i < 32; ++i) out[2 * i] = hex[d[i] >> 4], out[2 * i + 1] = hex[d[i] & 15];
+  for (int i = 0; i < 32; ++i) {
+    out[2 * i] = hex[digest[i] >> 4];
+    out[2 * i + 1] = hex[digest[i] & 15];
+  }
   return out;
 }
+}  // namespace
+
+namespace testing {
+bool sha256_uses_cpu_extensions() noexcept { return k_blocks == blocks_shani; }
+std::string sha256_portable_hex(std::span<const std::byte> data) { return hex_of(sha256(sha256::portable_tag{}), data); }
 }  // namespace testing
 
 sha256::sha256() noexcept
@@ -156,17 +162,6 @@ std::array<std::uint8_t, 32> sha256::finish() noexcept {
   return out;
 }
 
-std::string sha256_hex(std::span<const std::byte> data) {
-  sha256 s;
-  s.update(data);
-  const auto digest = s.finish();
-  static constexpr char hex[] = "0123456789abcdef";
-  std::string out(64, '0');
-  for (int i = 0; i < 32; ++i) {
-    out[2 * i] = hex[digest[i] >> 4];
-    out[2 * i + 1] = hex[digest[i] & 15];
-  }
-  return out;
-}
+std::string sha256_hex(std::span<const std::byte> data) { return hex_of(sha256(), data); }
 
 }  // namespace llmaterial::rag::detail
