@@ -75,3 +75,15 @@ if(LLMATERIAL_NODE AND TARGET fake_llm_server)
 elseif(NOT LLMATERIAL_NODE)
   message(STATUS "node not found: the browser test (browser_dashboard) is not registered; run docker/install-deps.sh")
 endif()
+
+# The live path's I/O (server/ingest): protocol codecs and the stream assembler in memory, the
+# DCA1000 link and the radar CLI against the emulators over real loopback sockets and real ptys.
+file(GLOB INGEST_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/ingest/*.cpp)
+if(INGEST_UNIT_SOURCES)
+  add_executable(ingest_unit_tests ${INGEST_UNIT_SOURCES})
+  target_link_libraries(ingest_unit_tests PRIVATE llmaterial_ingest GTest::gtest GTest::gtest_main)
+  target_compile_definitions(ingest_unit_tests PRIVATE
+    LLMATERIAL_SHARED_DIR="${LLMATERIAL_SHARED_DIR}"
+    LLMATERIAL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(ingest_unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+endif()
