@@ -143,9 +143,11 @@ void stream_assembler::push(std::span<const std::byte> datagram, const frame_sin
   }
   if (!started_) {
     begin_stream(h->seq, h->byte_count);
-  } else if (h->seq < max_seq_ && max_seq_ - h->seq >= window_ / 2) {
-    // Far behind everything received: the DCA1000 started counting again (power cycle, a new
-    // RECORD_START from another tool), or a straggler from long ago.
+  } else if (h->seq < max_seq_ && (max_seq_ - h->seq >= window_ / 2 ||
+                                    (h->seq <= reorder_packets_ + 1 && max_seq_ > 4 * (reorder_packets_ + 1) && seen(h->seq)))) {
+    // Far behind everything received, or a repeat of one of the stream's first datagrams long
+    // after them: the DCA1000 started counting again (power cycle, a new RECORD_START from
+    // another tool) — or, far behind but not near the start, a straggler from long ago.
     if (h->seq <= reorder_packets_ + 1) {
       finish(sink);
       ++c_.restarts;
@@ -174,6 +176,10 @@ void stream_assembler::push(std::span<const std::byte> datagram, const frame_sin
   place(h->byte_count, data, sink);
   update_lost();
   emit_ready(sink);
+}
+
+bool stream_assembler::has_open_frames() const {
+  return std::any_of(slots_.begin(), slots_.end(), [](const slot& s) { return s.open; });
 }
 
 void stream_assembler::finish(const frame_sink& sink) {

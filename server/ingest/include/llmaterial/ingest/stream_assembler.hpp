@@ -64,6 +64,9 @@ class stream_assembler {
   /// The next datagram starts a new stream; frame numbers continue.
   void finish(const frame_sink& sink);
 
+  /// Whether some frame is still waiting for datagrams (one was partly received).
+  bool has_open_frames() const;
+
   const stream_counters& counters() const { return c_; }
   stream_counters& counters() { return c_; }
   std::size_t frame_bytes() const { return frame_bytes_; }
