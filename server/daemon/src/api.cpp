@@ -68,11 +68,11 @@ http_reply error_reply(const error& e) {
   return r;
 }
 
-namespace {
-
 std::string hash_of(std::string_view bytes) {
   return rag::detail::sha256_hex({reinterpret_cast<const std::byte*>(bytes.data()), bytes.size()});
 }
+
+namespace {
 
 /// A whole decimal integer in [lo, hi] (no trailing garbage: "10abc" is refused).
 std::optional<long long> parse_int(const std::string& text, long long lo, long long hi) {
@@ -107,22 +107,6 @@ pipeline::result<json> parse_json_field(const multipart_part* p, const char* fie
   return j;
 }
 
-/// Everything an /analyze or /identify request asked for, parsed and validated on the io thread.
-struct measurement_request {
-  pipeline::capture_data capture;
-  std::string cfg_text;
-  std::string cfg_name;
-  std::optional<pipeline::capture_data> background;
-  std::optional<pipeline::capture_data> reference;  ///< metal object of the same shape (reference mode)
-  std::optional<dsp::geometry_hint> geometry;
-  std::string model;                        ///< options.model: another model of the daemon's LLM backend
-  std::optional<long long> calibration_id;  ///< explicit; otherwise the active one
-  pipeline::measure_options measure;
-  bool rag = true;
-  int top_k = 6;
-  json input_hashes = json::object();
-  bool async = false;
-};
 
 const std::vector<std::string> kAllowedOptions = {"rag", "llm", "model", "layout", "iq", "top_k", "target_range_m",
                                                   "target_angle_deg", "min_range_m", "max_range_m", "max_angle_deg", "doa"};
@@ -314,8 +298,6 @@ void refresh_catalog(daemon_state& s) {
   s.catalog.set_stored(std::move(list));
 }
 
-namespace {
-
 error from_store(const store_error& e) {
   switch (e.what) {
     case store_error::kind::not_found: return {error_kind::not_found, e.message, ""};
@@ -324,6 +306,8 @@ error from_store(const store_error& e) {
   }
   return {error_kind::storage, e.message, ""};
 }
+
+namespace {
 
 std::optional<long long> id_from(const std::string& path, const std::string& prefix) {
   if (path.size() <= prefix.size() || path.compare(0, prefix.size(), prefix) != 0) return std::nullopt;
@@ -413,6 +397,7 @@ void api::handle(http_in in, reply_fn reply) {
   };
 
   // ---- health and metrics
+  if (p == "/sources" || p.rfind("/sources/", 0) == 0) return handle_sources(s, in, reply);
   if (p == "/healthz") {
     if (m != "GET" && m != "HEAD") return method_not_allowed("GET, HEAD");
     const bool pub = in.query.count("_public") > 0;
@@ -489,168 +474,7 @@ void api::handle(http_in in, reply_fn reply) {
         s.jobs_in_flight.fetch_sub(1);
         return reply(error_reply(req.error()));
       }
-      const std::string job_id = s.job_prefix + std::to_string(s.next_job.fetch_add(1));
-      {
-        std::lock_guard lk(s.jobs_mu);
-        job fresh;
-        fresh.id = job_id;
-        fresh.kind = identify ? "identify" : "analyze";
-        s.jobs[job_id] = std::move(fresh);
-        s.job_order.push_back(job_id);
-        while (s.job_order.size() > daemon_state::max_kept_jobs) {
-          s.jobs.erase(s.job_order.front());
-          s.job_order.pop_front();
-        }
-      }
-      s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).inc();
-      auto set_state = [&s, job_id](const std::string& state, const std::string& stage, const json& result, const json& err) {
-        json msg{{"job", job_id}, {"state", state}, {"stage", stage}};
-        {
-          std::lock_guard lk(s.jobs_mu);
-          auto it = s.jobs.find(job_id);
-          if (it != s.jobs.end()) {
-            it->second.state = state;
-            it->second.stage = stage;
-            if (!result.is_null()) it->second.result = result;
-            if (!err.is_null()) it->second.error = err;
-          }
-        }
-        if (!err.is_null()) msg["error"] = err;
-        const bool final = state == "done" || state == "failed";
-        s.hub.broadcast("job", msg, final ? msg_priority::must_deliver : msg_priority::normal);
-      };
-      set_state("queued", "", nullptr, nullptr);
-      auto work = [&s, req = std::make_shared<measurement_request>(std::move(*req)), identify, job_id, set_state, async, reply,
-                   receive_ms, parse_ms]() {
-        const auto t0 = std::chrono::steady_clock::now();
-        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"queued"}).dec();
-        s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).inc();
-        auto finish = [&](http_reply r) {
-          s.metrics.gauge("llmaterial_jobs", "Jobs by state", {"state"}).with({"running"}).dec();
-          if (!async) reply(std::move(r));  // before the count drops: stop() waits for the count
-          s.jobs_in_flight.fetch_sub(1);
-        };
-        auto fail_job = [&](const error& e) {
-          const http_reply r = error_reply(e);
-          set_state("failed", "", nullptr, json::parse(r.body)["error"]);
-          finish(r);
-        };
-        try {
-          set_state("running", "decode", nullptr, nullptr);
-          auto cfg = pipeline::parse_config(req->cfg_text, req->cfg_name);
-          if (!cfg) return fail_job(cfg.error());
-          pipeline::analyze_options ao;
-          ao.measure = req->measure;
-          ao.background = req->background ? &*req->background : nullptr;
-          ao.reference = req->reference ? &*req->reference : nullptr;
-          ao.geometry = req->geometry;
-          ao.maps = true;
-          // The calibration: the one named, else the active one (none = uncalibrated, flagged).
-          auto cal = s.on_db([&s, id = req->calibration_id]() -> pipeline::result<std::optional<calibration_record>> {
-            std::optional<long long> use = id;
-            if (!use) {
-              auto a = s.history->active_calibration();
-              if (!a) return tl::unexpected(from_store(a.error()));
-              use = *a;
-            }
-            if (!use) return std::optional<calibration_record>{};
-            auto c = s.history->get_calibration(*use);
-            if (!c) return tl::unexpected(from_store(c.error()));
-            return std::optional<calibration_record>(std::move(*c));
-          });
-          if (!cal) return fail_job(cal.error());
-          if (*cal) {
-            auto c = pipeline::calibration_from_json((*cal)->calibration, "calibration " + std::to_string((*cal)->id));
-            if (!c) return fail_job({error_kind::internal, c.error(), ""});
-            ao.calibration = std::move(*c);
-            ao.calibration_name = "calibration " + std::to_string((*cal)->id) + " (" + (*cal)->name + ")";
-            req->input_hashes["calibration"] = hash_of((*cal)->calibration.dump());
-          }
-          set_state("running", "dsp", nullptr, nullptr);
-          auto a = pipeline::analyze(*cfg, req->capture, ao);
-          if (!a) return fail_job(a.error());
-          s.metrics.histogram("llmaterial_dsp_ms_per_frame", "DSP time per frame", {0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 25, 100})
-              .with({})
-              .observe(a->timings.dsp_ms / std::max<std::size_t>(1, a->capture.report.frames));
-          json out = pipeline::analysis_to_json(*a);
-          json params = {{"job", job_id}, {"parameters", out["parameters"]}, {"uncertainty", out["uncertainty"]}, {"flags", out["flags"]}};
-          s.hub.broadcast("parameters", params, msg_priority::normal);
-          if (a->maps) {
-            s.hub.broadcast("maps", {{"job", job_id}, {"rd", pipeline::map_to_json(a->maps->rd)}, {"ra", pipeline::map_to_json(a->maps->ra)},
-                                     {"target", {{"range_m", a->em.range_m}, {"angle_deg", a->em.angle_deg}, {"velocity_mps", a->em.velocity_mps}}}},
-                            msg_priority::bulk);
-          }
-          json timings = pipeline::timings_to_json(a->timings);
-          timings["receive"] = receive_ms;  // headers → whole body (includes waiting for a worker)
-          timings["parse"] = parse_ms;      // multipart and the input hashes
-          identification_record rec;
-          rec.kind = identify ? "identify" : "analyze";
-          if (identify) {
-            set_state("running", "retrieval", nullptr, nullptr);
-            pipeline::identify_options io;
-            io.rag = req->rag;
-            io.retrieval.k = req->top_k;
-            // Retrieval on the database thread (the store has one owner); reasoning on this worker,
-            // so a slow LLM never holds SQLite.
-            const rag::measurement meas = pipeline::measurement_of(*a);
-            auto retrieved = s.on_db([&s, &meas, io]() {
-              pipeline::identify_options only_retrieve = io;
-              auto r = pipeline::identify_measurement(meas, &*s.kb, only_retrieve, [](const rag::measurement&, std::span<const rag::hit>, bool) {
-                return rag::identification{};
-              });
-              if (!r) r.error().where = "knowledge base";  // not the file's path
-              return r;
-            });
-            if (!retrieved) return fail_job(retrieved.error());
-            set_state("running", "reasoning", nullptr, nullptr);
-            const auto r0 = std::chrono::steady_clock::now();
-            if (s.settings.llm_backend == "builtin") {
-              retrieved->id = s.reason(meas, retrieved->hits, io.rag);
-            } else {
-              // This job's own settings: options.model if given, and its tokens streamed to /ws.
-              llm::llm_settings mine = s.settings.llm;
-              if (!req->model.empty())
-                for (auto& e : mine.endpoints) e.model = req->model;
-              // Both hooks run on this worker thread, one pass after the other.
-              auto pass = std::make_shared<std::string>("reasoning");
-              mine.on_pass = [pass](std::string_view p) { *pass = p; };
-              mine.on_token = [&s, job_id, pass](std::string_view channel, std::string_view text) {
-                s.hub.broadcast("llm_token", {{"job", job_id}, {"pass", *pass}, {"channel", channel}, {"text", text}},
-                                msg_priority::normal);
-              };
-              retrieved->id = llm::make_reasoner(mine)(meas, retrieved->hits, io.rag);
-            }
-            retrieved->reasoning_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - r0).count();
-            if (!retrieved->id.warnings.empty())
-              s.metrics.counter("llmaterial_llm_errors_total", "Identifications with LLM warnings (fallback, truncation)").with({}).inc();
-            out["identification"] = pipeline::identification_to_json(*retrieved);
-            timings["retrieval"] = retrieved->retrieval_ms;
-            timings["reasoning"] = retrieved->reasoning_ms;
-            rec.backend = retrieved->id.backend;
-            rec.material = retrieved->id.material;
-            rec.category = retrieved->id.category;
-            rec.confidence = retrieved->id.confidence;
-          }
-          timings["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-          set_state("running", "storing", nullptr, nullptr);
-          out["job"] = job_id;
-          out["timings_ms"] = timings;
-          out["input_hashes"] = req->input_hashes;
-          rec.input_hashes = req->input_hashes;
-          rec.result = out;
-          rec.timings_ms = timings;
-          auto stored = s.on_db([&s, &rec]() { return s.history->add_identification(rec); });
-          if (!stored) return fail_job(from_store(stored.error()));
-          out["id"] = *stored;
-          s.hub.broadcast("result", {{"job", job_id}, {"id", *stored}, {"kind", rec.kind}, {"result", out}}, msg_priority::must_deliver);
-          set_state("done", "", out, nullptr);
-          finish(json_reply(200, out));
-        } catch (const std::exception& e) {
-          fail_job({error_kind::internal, e.what(), ""});
-        }
-      };
-      if (async) reply(json_reply(202, {{"job", job_id}, {"state", "queued"}}));
-      work();
+      run_measurement_job(s, std::move(*req), identify, async, reply, receive_ms, parse_ms, json::object());
      } catch (const std::exception& e) {  // before the job existed (work() catches its own)
       s.jobs_in_flight.fetch_sub(1);
       reply(error_reply({error_kind::internal, e.what(), ""}));
@@ -1012,6 +836,10 @@ void api::handle(http_in in, reply_fn reply) {
     return reply(std::move(r));
   }
   reply(error_reply({error_kind::not_found, "no such route", m + " " + p}));
+}
+
+pipeline::result<void> measure_options_from_json(const json& options, pipeline::measure_options& measure) {
+  return apply_measure_options(options, measure);
 }
 
 }  // namespace llmaterial::daemon::detail

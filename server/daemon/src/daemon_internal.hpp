@@ -27,6 +27,7 @@
 #include "llmaterial/daemon/outbound_queue.hpp"
 #include "llmaterial/daemon/settings.hpp"
 #include "llmaterial/pipeline/error.hpp"
+#include "llmaterial/pipeline/analyze.hpp"
 #include "llmaterial/pipeline/identify.hpp"
 
 namespace llmaterial::daemon::detail {
@@ -182,6 +183,8 @@ class kb_catalog {
   std::uint64_t next_ = 0;
 };
 
+class source_registry;  // sources.cpp: the live sources (/sources)
+
 /// The daemon's shared state (owned by server::impl).
 struct daemon_state {
   daemon_settings settings;
@@ -195,6 +198,7 @@ struct daemon_state {
   pipeline::reasoner reason;
   metrics_registry metrics;
   ws_hub hub;
+  std::shared_ptr<source_registry> sources;  ///< made by start_sources(); stopped by stop_sources()
   std::atomic<int> jobs_in_flight{0};
   std::atomic<bool> stopping{false};
   std::mutex jobs_mu;
@@ -211,8 +215,48 @@ struct daemon_state {
   auto on_db(Fn fn) { return run_on(db_thread.get_executor(), std::move(fn)); }
 };
 
+/// The live sources (sources.cpp, docs/api.md "Live sources"): made when the server starts,
+/// stopped (every source stopped and joined) first thing on shutdown.
+void start_sources(daemon_state& s);
+void stop_sources(daemon_state& s);
+/// Routes /sources and /sources/...; runs on an io thread and never blocks.
+void handle_sources(daemon_state& s, http_in& in, const reply_fn& reply);
+
 /// Re-reads the stored documents into s.catalog. On the database thread only.
 void refresh_catalog(daemon_state& s);
+
+/// Everything an /analyze or /identify request asked for, parsed and validated on the io thread.
+struct measurement_request {
+  pipeline::capture_data capture;
+  std::string cfg_text;
+  std::string cfg_name;
+  std::optional<pipeline::capture_data> background;
+  std::optional<pipeline::capture_data> reference;  ///< metal object of the same shape (reference mode)
+  std::optional<dsp::geometry_hint> geometry;
+  std::string model;                        ///< options.model: another model of the daemon's LLM backend
+  std::optional<long long> calibration_id;  ///< explicit; otherwise the active one
+  pipeline::measure_options measure;
+  bool rag = true;
+  int top_k = 6;
+  nlohmann::json input_hashes = nlohmann::json::object();
+  bool async = false;
+};
+
+/// Runs one analyze/identify job on the calling worker thread (it holds one jobs_in_flight slot,
+/// given back when it ends): the job's messages on /ws (job, parameters, maps, result, each with
+/// `tags` merged in, e.g. {"source": id, "frames": [a, b]}), the history record, and `reply` with
+/// the 200 body (or the error) unless `async` (then the caller has answered 202 already).
+void run_measurement_job(daemon_state& s, measurement_request request, bool identify, bool async, reply_fn reply,
+                         double receive_ms, double parse_ms, const nlohmann::json& tags);
+
+/// The `options` object of /analyze and /identify (layout, iq, target hint, search window, doa)
+/// applied to `measure`; also a live source's options. Errors name the option.
+pipeline::result<void> measure_options_from_json(const nlohmann::json& options, pipeline::measure_options& measure);
+
+/// sha256 hex of bytes (the input hashes of a job).
+std::string hash_of(std::string_view bytes);
+/// The history store's error as the glue's.
+pipeline::error from_store(const store_error& e);
 
 /// The routes (api.cpp). handle() runs on an io thread and never blocks: work goes to the pools.
 class api {

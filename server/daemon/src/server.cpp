@@ -667,6 +667,7 @@ pipeline::result<std::unique_ptr<server>> server::start(daemon_settings settings
     return pipeline::fail(error_kind::io, "cannot listen: " + ec.message(),
                           st.settings.host + ":" + std::to_string(st.settings.port));
   p->port = p->acceptor->local_endpoint().port();
+  start_sources(st);
   p->accept();
   for (int i = 0; i < std::max(1, st.settings.io_threads); ++i) p->io_threads.emplace_back([io = &p->ioc] { io->run(); });
   return std::unique_ptr<server>(new server(std::move(p)));
@@ -677,6 +678,7 @@ void server::stop() {
   std::call_once(impl_->stopped, [this] {
     auto& st = impl_->state;
     st.stopping = true;
+    stop_sources(st);  // every live source stopped (RECORD_STOP sent) and joined first
     net::post(impl_->ioc, [this] {
       beast::error_code ec;
       impl_->acceptor->close(ec);
