@@ -28,6 +28,7 @@ int exit_code(error_kind kind) noexcept {
   switch (kind) {
     case error_kind::internal: return 1;
     case error_kind::no_target: return 3;
+    case error_kind::device: return 4;
     default: return 2;
   }
 }

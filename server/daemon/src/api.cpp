@@ -35,6 +35,7 @@ unsigned http_status(error_kind kind) noexcept {
     case error_kind::io: return 500;
     case error_kind::storage: return 500;
     case error_kind::backend: return 502;
+    case error_kind::device: return 502;
     case error_kind::unavailable: return 503;
     case error_kind::too_large: return 413;
     case error_kind::unauthorized: return 401;

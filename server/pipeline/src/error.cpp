@@ -14,6 +14,7 @@ std::string_view to_string(error_kind kind) noexcept {
     case error_kind::io: return "io";
     case error_kind::storage: return "storage";
     case error_kind::backend: return "backend";
+    case error_kind::device: return "device";
     case error_kind::unavailable: return "unavailable";
     case error_kind::too_large: return "too_large";
     case error_kind::unauthorized: return "unauthorized";

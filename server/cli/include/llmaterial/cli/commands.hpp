@@ -86,7 +86,8 @@ struct eval_cli {
 
 /// Prints "llmaterial: error: <message>" (one line on stderr) and returns `code`.
 int fail_line(const std::string& message, int code = 2);
-/// The exit code of an error kind: 1 internal, 3 no_target, 2 otherwise.
+/// The exit code of an error kind: 1 internal, 3 no_target, 4 device (the radar or the
+/// capture card), 2 otherwise.
 int exit_code(pipeline::error_kind kind) noexcept;
 /// fail_line(e.text(), exit_code(e.kind)).
 int fail_with(const pipeline::error& e);

@@ -24,6 +24,7 @@ enum class error_kind {
   io,                  ///< a file cannot be read or written
   storage,             ///< SQLite failed (disk full, locked, corrupt)
   backend,             ///< an LLM or embedding server failed and there was no fallback
+  device,              ///< the radar or the capture card refused a command or stopped answering
   unavailable,         ///< the daemon is too busy (job queue full) or shutting down
   too_large,           ///< an input over a configured limit (request body, headers, upload)
   unauthorized,        ///< the daemon's token is missing or wrong
