@@ -219,6 +219,7 @@ struct radar_cli::impl {
   boost::asio::io_context io;  // only to own the serial_port; I/O is poll(2) on its descriptor
   boost::asio::serial_port port{io};
   std::string gone;            // why the port went away, once it has
+  bool lost_sync = false;      // a command timed out: its answer may still come, so resync first
 
   int fd() { return port.native_handle(); }
 
@@ -324,6 +325,41 @@ struct radar_cli::impl {
     }
     return parser.reply();
   }
+
+  // Sends an empty line and waits until the radar sits at its prompt: the first prompt, then
+  // settle_time of silence (a board that was booting prints its banner's prompt and then the one
+  // answering our line; a late answer to a timed-out command is followed by ours).
+  result<void> sync(const std::string& context, const std::string& hint) {
+    const auto start = clock_type::now();
+    const auto deadline = start + options.prompt_timeout;
+    if (auto w = write_all("\n", deadline, context); !w) return tl::unexpected(w.error());
+    cli_reply_parser parser("", options.prompt);
+    std::size_t total = 0;
+    char buf[512];
+    for (;;) {
+      const bool at_prompt = parser.complete();
+      auto until = at_prompt ? clock_type::now() + options.settle_time : deadline;
+      auto n = read_some(buf, sizeof buf, until, context);
+      if (!n) return tl::unexpected(n.error());
+      if (*n == 0) {
+        if (at_prompt) return {};
+        std::string got = total == 0 ? " (nothing came back)" : " (it sent `" + parser.tail() + "` and no prompt)";
+        return fail(error_kind::device, "no prompt from the radar on " + options.device + " within " +
+                                            seconds_text(options.prompt_timeout) + " " + context + got + hint);
+      }
+      total += *n;
+      std::string_view rest(buf, *n);
+      while (!rest.empty()) {
+        if (parser.complete()) parser = cli_reply_parser("", options.prompt);
+        rest.remove_prefix(parser.feed(rest));
+      }
+      // Still printing prompts after twice the timeout: take the last one rather than wait forever.
+      if (parser.complete() && clock_type::now() > start + 2 * options.prompt_timeout) return {};
+      if (total > max_reply_bytes && !parser.complete())
+        return fail(error_kind::device, options.device + " sends a stream of bytes but never the prompt `" +
+                                            options.prompt + "` — is this the CLI port and not the data port?");
+    }
+  }
 };
 
 radar_cli::radar_cli(std::unique_ptr<impl> p) : impl_(std::move(p)) {}
@@ -362,42 +398,11 @@ result<radar_cli> radar_cli::open(const radar_cli_options& options) {
   // Whatever the radar printed before we were listening (a boot banner, an old answer) is stale.
   ::tcflush(p->fd(), TCIOFLUSH);
 
-  // An empty line: the CLI answers with a fresh prompt (after finishing whatever half line it held).
-  const std::string context = "after an empty line";
-  const auto start = clock_type::now();
-  const auto deadline = start + options.prompt_timeout;
-  if (auto w = p->write_all("\n", deadline, context); !w) return tl::unexpected(w.error());
-  cli_reply_parser parser("", options.prompt);
-  bool seen_prompt = false;
-  std::size_t total = 0;
-  char buf[512];
-  for (;;) {
-    // Before the first prompt wait up to the deadline; after it, a settle_time of silence ends the
-    // wait (a booting board's banner prompt is followed by the prompt answering our empty line).
-    auto until = seen_prompt ? clock_type::now() + options.settle_time : deadline;
-    auto n = p->read_some(buf, sizeof buf, until, context);
-    if (!n) return tl::unexpected(n.error());
-    if (*n == 0) {
-      if (seen_prompt) break;
-      std::string got = total == 0 ? " (nothing came back)" : " (it sent `" + parser.tail() + "`)";
-      return fail(error_kind::device, "no prompt from the radar on " + dev + " within " +
-                                          seconds_text(options.prompt_timeout) + " " + context + got +
-                                          " — is this the CLI (Enhanced/Application) port, and is the board "
-                                          "running the mmWave SDK demo (SOP jumpers in functional mode)?");
-    }
-    total += *n;
-    std::string_view rest(buf, *n);
-    while (!rest.empty()) {
-      if (parser.complete()) parser = cli_reply_parser("", options.prompt);
-      rest.remove_prefix(parser.feed(rest));
-      if (parser.complete()) seen_prompt = true;
-    }
-    // Still talking after twice the prompt timeout: accept the last prompt rather than wait forever.
-    if (seen_prompt && parser.complete() && clock_type::now() > start + 2 * options.prompt_timeout) break;
-    if (total > max_reply_bytes && !seen_prompt)
-      return fail(error_kind::device, dev + " sends a stream of bytes but never the prompt `" + options.prompt +
-                                          "` — is this the CLI port and not the data port?");
-  }
+  if (auto synced = p->sync("after an empty line",
+                            " — is this the CLI (Enhanced/Application) port, and is the board running the mmWave "
+                            "SDK demo (SOP jumpers in functional mode)?");
+      !synced)
+    return tl::unexpected(synced.error());
   return radar_cli(std::move(p));
 }
 
@@ -415,12 +420,22 @@ result<cli_reply> radar_cli::command(std::string_view line) {
                                                   std::to_string(cmd.size()) + " characters; the radar reads at most " +
                                                   std::to_string(max_cli_line) + " per line");
   const std::string context = "after `" + cmd + "`";
+  if (impl_->lost_sync) {
+    // The last command timed out; its answer may arrive now and must not pass for this one's.
+    if (auto synced = impl_->sync("after an empty line (resynchronising before `" + cmd + "`)",
+                                  " — it has stopped answering: reset or power-cycle the board and start again");
+        !synced)
+      return tl::unexpected(synced.error());
+    impl_->lost_sync = false;
+  }
   if (auto d = impl_->drain(context); !d) return tl::unexpected(d.error());
   auto timeout = impl_->options.command_timeout;
   auto deadline = clock_type::now() + timeout;
   // LF alone: a CR LF pair would reach the firmware as two line ends and earn a second prompt.
   if (auto w = impl_->write_all(cmd + "\n", deadline, context); !w) return tl::unexpected(w.error());
-  return impl_->await_reply(cmd, deadline, timeout, context);
+  auto reply = impl_->await_reply(cmd, deadline, timeout, context);
+  if (!reply && impl_->port.is_open()) impl_->lost_sync = true;
+  return reply;
 }
 
 result<void> radar_cli::send_config(std::string_view cfg_text, const std::string& cfg_name) {

@@ -112,6 +112,7 @@ struct radar_emulator::state {
   bool silent = false;
   std::string silent_at;
   std::map<std::string, std::pair<int, std::string>> failures;
+  std::chrono::milliseconds delay{0};
   bool disappear_now = false;
   std::string disappear_at;
   bool stop = false;
@@ -212,6 +213,20 @@ void radar_emulator::go_silent(std::string command) {
 void radar_emulator::fail_command(std::string command, int code, std::string explanation) {
   std::lock_guard lock(state_->mu);
   state_->failures[std::move(command)] = {code, std::move(explanation)};
+}
+
+void radar_emulator::delay_answers(std::chrono::milliseconds delay) {
+  std::lock_guard lock(state_->mu);
+  state_->delay = delay;
+}
+
+void radar_emulator::resume() {
+  std::lock_guard lock(state_->mu);
+  state_->silent = false;
+  state_->silent_at.clear();
+  state_->failures.clear();
+  state_->delay = std::chrono::milliseconds{0};
+  state_->disappear_at.clear();
 }
 
 namespace {
@@ -315,12 +330,20 @@ void radar_emulator::run(std::promise<void>& booted) {
   auto process_line = [&](const std::string& line) -> bool {
     auto words = split_words(line);
     std::string word = words.empty() ? std::string() : words[0];
+    std::chrono::milliseconds delay;
     {
       std::lock_guard lock(s.mu);
       if (!words.empty()) s.received.push_back(line);
       if (!s.disappear_at.empty() && word == s.disappear_at) return false;
       if (!s.silent_at.empty() && word == s.silent_at) s.silent = true;
       if (s.silent) return true;
+      delay = s.delay;
+    }
+    if (delay.count() > 0) {
+      // The echo goes out first; the wait ends early on stop() (the eventfd stays readable).
+      flush();
+      pollfd w{s.wake, POLLIN, 0};
+      ::poll(&w, 1, static_cast<int>(delay.count()));
     }
     if (words.empty()) {
       prompt();

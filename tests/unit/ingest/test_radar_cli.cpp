@@ -551,3 +551,31 @@ TEST(RadarEmulator, SymlinkPointsAtThePtyAndGoesAwayWithIt) {
   EXPECT_EQ(read_text(link), "keep");
   fs::remove(link);
 }
+
+TEST(RadarCli, ALateAnswerAfterATimeoutIsNotTakenForTheNextCommandsAnswer) {
+  auto emu = start_emulator();
+  auto cli = open_cli(emu->device());  // command_timeout 300 ms
+  emu->delay_answers(450ms);
+  auto slow = cli.command("version");
+  ASSERT_FALSE(slow);
+  EXPECT_NE(slow.error().message.find("no prompt from the radar"), std::string::npos) << slow.error().message;
+  emu->resume();
+  // The version answer arrives ~150 ms into this call; it must be skipped, not returned.
+  auto r = cli.command("queryDemoStatus");
+  ASSERT_TRUE(r) << r.error().text();
+  EXPECT_TRUE(r->echoed);
+  EXPECT_EQ(r->status, reply_status::done);
+  EXPECT_EQ(r->lines, (std::vector<std::string>{"Sensor State: 0", "Data port baud rate: 921600", "Done"}));
+}
+
+TEST(RadarCli, ARadarThatAnswersAgainAfterATimeoutIsUsable) {
+  auto emu = start_emulator();
+  auto cli = open_cli(emu->device());
+  emu->go_silent();
+  ASSERT_FALSE(cli.command("version"));
+  emu->resume();
+  auto r = cli.command("version");
+  ASSERT_TRUE(r) << r.error().text();
+  EXPECT_EQ(r->status, reply_status::done);
+  EXPECT_TRUE(r->echoed);
+}

@@ -10,6 +10,7 @@
 /// disappear (the master is closed: the port vanishes under its client).
 /// The emulator runs on its own thread from start() until stop(), disappear() or destruction.
 /// Its methods may be called from any thread, except stop() and disappear() from a callback.
+#include <chrono>
 #include <functional>
 #include <future>
 #include <memory>
@@ -74,6 +75,11 @@ class radar_emulator {
   /// Close the master now (or when a `command` line arrives, after its echo): the port vanishes
   /// under its client, as a board unplugged mid-run. The thread ends; the symlink is removed.
   void disappear(std::string command = {});
+
+  /// Answer every line only this long after its echo (a firmware busy in a slow handler).
+  void delay_answers(std::chrono::milliseconds delay);
+  /// Undo go_silent, fail_command, delay_answers and a pending disappear(command).
+  void resume();
 
   /// Ends the thread and closes the pty; idempotent.
   void stop();
