@@ -102,6 +102,9 @@ class radar_cli {
 
   /// Sends one line (whitespace runs collapsed to one space) and waits for the prompt; returns the
   /// parsed answer whatever its status — Error and not-recognized answers are values here.
+  /// Input left from before is discarded first; after a timeout the next call first resyncs
+  /// (empty line, prompt, settle_time of silence, within prompt_timeout), so a late answer to the
+  /// timed-out line is never taken for this one's.
   /// Errors: invalid_argument (empty, a line end inside, longer than max_cli_line); device (no
   /// prompt within command_timeout, more than 64 KiB without a prompt, the port went away, closed).
   result<cli_reply> command(std::string_view line);

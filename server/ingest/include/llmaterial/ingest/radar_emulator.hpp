@@ -9,7 +9,8 @@
 /// and stops its stream on them). Faults for tests: go silent, answer `Error <n>` to a command,
 /// disappear (the master is closed: the port vanishes under its client).
 /// The emulator runs on its own thread from start() until stop(), disappear() or destruction.
-/// Its methods may be called from any thread, except stop() and disappear() from a callback.
+/// The fault setters and observers may be called from any thread; stop() and disappear() from
+/// one controlling thread (the owner's), never from a callback.
 #include <chrono>
 #include <functional>
 #include <future>
