@@ -48,6 +48,14 @@ int main(int argc, char** argv) {
   auto* serve_cmd = app.add_subcommand("serve", "run the daemon: REST API, WebSocket events and the dashboard");
   add_serve_options(serve_cmd, serve);
 
+  emulate_cli emu;
+  auto* emulate_cmd = app.add_subcommand("emulate", "emulate a DCA1000 (UDP) and the radar's CLI (pty) streaming a capture: the live path without hardware");
+  add_emulate_options(emulate_cmd, emu);
+
+  record_cli rec;
+  auto* record_cmd = app.add_subcommand("record", "record a DCA1000 capture to a .bin file with a loss report (no mmWave Studio needed)");
+  add_record_options(record_cmd, rec);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::Success& e) {  // --help, --help-all, --version
@@ -66,6 +74,8 @@ int main(int argc, char** argv) {
     if (*simulate_cmd) return run_simulate(sim);
     if (*demo_cmd) return run_demo(demo);
     if (*serve_cmd) return run_serve(serve);
+    if (*emulate_cmd) return run_emulate(emu);
+    if (*record_cmd) return run_record(rec);
   } catch (const std::exception& e) {
     // Third-party code (JSON, filesystem) may throw; the user still gets one clear line.
     return fail_line(std::string("internal: ") + e.what(), 1);

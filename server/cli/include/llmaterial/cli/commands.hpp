@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "llmaterial/ingest/dca1000_link.hpp"
 #include "llmaterial/llm/llm.hpp"
 #include "llmaterial/pipeline/identify.hpp"
 #include "llmaterial/sim/scene_json.hpp"
@@ -167,6 +168,39 @@ struct serve_cli {
 };
 void add_serve_options(CLI::App* cmd, serve_cli& o);
 int run_serve(serve_cli o);
+
+/// `llmaterial emulate`: a DCA1000 (and with --pty the radar's CLI) without hardware.
+struct emulate_cli {
+  std::string capture;           ///< empty = simulate `object` of the demo scene
+  std::string object = "ceramic_mug";
+  std::string cfg;               ///< empty = the demo's (config/iwr6843isk_paper.cfg)
+  ingest::dca1000_address address{"127.0.0.2", "127.0.0.1", 4096, 4098};
+  double fps = -1;               ///< < 0 = the cfg's frame periodicity
+  double rate_mbps = 0;
+  double loss = 0, reorder = 0, duplicate = 0;
+  int burst = 1;
+  long long seed = 1;
+  bool once = false;
+  std::string pty;               ///< link path of the emulated radar CLI; empty = none
+  std::string daemon;            ///< start the source in this daemon
+  std::string token_file;
+  double seconds = 0;            ///< 0 = until Ctrl-C
+};
+void add_emulate_options(CLI::App* cmd, emulate_cli& o);
+int run_emulate(const emulate_cli& o);
+
+/// `llmaterial record`: a DCA1000 capture to a .bin file with a loss report.
+struct record_cli {
+  std::string cfg, out, serial_port;
+  ingest::dca1000_address address;
+  double packet_delay_us = 25;
+  long long frames = 0;          ///< 0 = until --seconds or Ctrl-C
+  double seconds = 0;
+  int stop_grace_ms = 2500;
+  bool json = false;
+};
+void add_record_options(CLI::App* cmd, record_cli& o);
+int run_record(const record_cli& o);
 
 void add_llm_options(CLI::App* cmd, llm_cli& o);
 /// The endpoint settings `o` selects (empty endpoints for builtin).
