@@ -9,6 +9,7 @@ add_library(llmaterial_dsp
   src/radar_config.cpp
   src/geometry.cpp
   src/capture_codec.cpp
+  src/frame_source.cpp
   src/frame_processor.cpp
   src/frame_processor_run.cpp
   src/frame_processor_detect.cpp

@@ -1,5 +1,6 @@
 #include "llmaterial/dsp/capture.hpp"
 #include "llmaterial/dsp/frame_processor.hpp"  // detail::block_row_decoder_for
+#include "llmaterial/dsp/frame_source.hpp"
 
 #include <algorithm>
 #include <bit>
@@ -515,8 +516,49 @@ struct stream_view {
   std::vector<std::byte> storage;  // holds the unframed stream when framing was removed
   std::span<const std::byte> bytes;
   std::size_t frames = 0;
-  std::size_t remainder = 0;
 };
+
+result<std::size_t> describe_shape(std::size_t stream_bytes, const radar_config& cfg, const frame_shape& shape,
+                                   decode_report& report) {
+  report.bytes_in = stream_bytes;
+  const std::size_t frames = stream_bytes / shape.bytes_per_frame;
+  const std::size_t remainder = stream_bytes % shape.bytes_per_frame;
+  const std::string where = source_prefix(cfg);
+  if (stream_bytes == 0) {
+    return fail(error_kind::invalid_capture,
+                where + "the capture is empty (0 bytes), while the config implies " +
+                    dimensions_text(shape) + ": check that the recording ran and that this is "
+                                             "the right file");
+  }
+  if (frames == 0) {
+    std::ostringstream os;
+    os << where << "the capture holds " << stream_bytes
+       << " bytes, less than one frame: the config implies " << dimensions_text(shape)
+       << "; check that this .cfg is the one the capture was recorded with";
+    return fail(error_kind::invalid_capture, os.str());
+  }
+  if (remainder != 0) {
+    report.dropped_bytes = remainder;
+    report.dropped_chirps = remainder / shape.bytes_per_chirp;
+    const std::size_t into_chirp = remainder % shape.bytes_per_chirp;
+    report.truncated_chirp = into_chirp != 0;
+    std::ostringstream os;
+    if (report.truncated_chirp) {
+      os << "capture ends " << into_chirp << " bytes into chirp " << report.dropped_chirps
+         << " of frame " << frames << " (" << shape.bytes_per_frame - remainder
+         << " bytes short of a whole frame): the partial frame (" << report.dropped_chirps
+         << " complete chirps, " << remainder << " bytes) was dropped";
+    } else {
+      os << "capture ends after chirp " << report.dropped_chirps - 1 << " of frame "
+         << frames << " (" << shape.bytes_per_frame - remainder
+         << " bytes short of a whole frame): the partial frame (" << report.dropped_chirps
+         << " complete chirps, " << remainder << " bytes) was dropped";
+    }
+    report.warnings.push_back(os.str());
+  }
+  report.frames = frames;
+  return frames;
+}
 
 result<stream_view> open_stream(std::span<const std::byte> bytes, const radar_config& cfg,
                                 const frame_shape& shape, decode_report& report) {
@@ -525,58 +567,13 @@ result<stream_view> open_stream(std::span<const std::byte> bytes, const radar_co
   if (looks_framed(bytes)) {
     auto unframed = unframe_records(bytes);
     if (!unframed) return tl::unexpected(unframed.error());
-    report.framed_records = true;
-    report.packets = unframed->packets;
-    report.lost_bytes = unframed->lost_bytes;
-    if (unframed->lost_bytes > 0 || unframed->out_of_order > 0) {
-      std::ostringstream os;
-      os << "the framed records missed " << unframed->lost_bytes << " bytes (lost packets), "
-         << "zero-filled in place";
-      if (unframed->out_of_order > 0) {
-        os << "; " << unframed->out_of_order << " records arrived out of order and were placed "
-           << "by their byte_count";
-      }
-      report.warnings.push_back(os.str());
-    }
+    report_framing(*unframed, report);
     view.storage = std::move(unframed->bytes);
     view.bytes = view.storage;
   }
-  report.bytes_in = view.bytes.size();
-  view.frames = view.bytes.size() / shape.bytes_per_frame;
-  view.remainder = view.bytes.size() % shape.bytes_per_frame;
-  const std::string where = source_prefix(cfg);
-  if (view.bytes.empty()) {
-    return fail(error_kind::invalid_capture,
-                where + "the capture is empty (0 bytes), while the config implies " +
-                    dimensions_text(shape) + ": check that the recording ran and that this is "
-                                             "the right file");
-  }
-  if (view.frames == 0) {
-    std::ostringstream os;
-    os << where << "the capture holds " << view.bytes.size()
-       << " bytes, less than one frame: the config implies " << dimensions_text(shape)
-       << "; check that this .cfg is the one the capture was recorded with";
-    return fail(error_kind::invalid_capture, os.str());
-  }
-  if (view.remainder != 0) {
-    report.dropped_bytes = view.remainder;
-    report.dropped_chirps = view.remainder / shape.bytes_per_chirp;
-    const std::size_t into_chirp = view.remainder % shape.bytes_per_chirp;
-    report.truncated_chirp = into_chirp != 0;
-    std::ostringstream os;
-    if (report.truncated_chirp) {
-      os << "capture ends " << into_chirp << " bytes into chirp " << report.dropped_chirps
-         << " of frame " << view.frames << " (" << shape.bytes_per_frame - view.remainder
-         << " bytes short of a whole frame): the partial frame (" << report.dropped_chirps
-         << " complete chirps, " << view.remainder << " bytes) was dropped";
-    } else {
-      os << "capture ends after chirp " << report.dropped_chirps - 1 << " of frame "
-         << view.frames << " (" << shape.bytes_per_frame - view.remainder
-         << " bytes short of a whole frame): the partial frame (" << report.dropped_chirps
-         << " complete chirps, " << view.remainder << " bytes) was dropped";
-    }
-    report.warnings.push_back(os.str());
-  }
+  auto frames = describe_shape(view.bytes.size(), cfg, shape, report);
+  if (!frames) return tl::unexpected(frames.error());
+  view.frames = *frames;
   return view;
 }
 
@@ -603,6 +600,30 @@ result<void> validate_layout(const radar_config& cfg, const capture_layout& layo
   auto shape = make_shape(cfg, layout);
   if (!shape) return tl::unexpected(shape.error());
   return {};
+}
+
+result<std::size_t> describe_stream(std::size_t stream_bytes, const radar_config& cfg, const capture_layout& layout,
+                                    decode_report& report) {
+  auto shape = make_shape(cfg, layout);
+  if (!shape) return tl::unexpected(shape.error());
+  report.layout = layout;
+  return describe_shape(stream_bytes, cfg, *shape, report);
+}
+
+void report_framing(const unframed_stream& unframed, decode_report& report) {
+  report.framed_records = true;
+  report.packets = unframed.packets;
+  report.lost_bytes = unframed.lost_bytes;
+  if (unframed.lost_bytes > 0 || unframed.out_of_order > 0) {
+    std::ostringstream os;
+    os << "the framed records missed " << unframed.lost_bytes << " bytes (lost packets), "
+       << "zero-filled in place";
+    if (unframed.out_of_order > 0) {
+      os << "; " << unframed.out_of_order << " records arrived out of order and were placed "
+         << "by their byte_count";
+    }
+    report.warnings.push_back(os.str());
+  }
 }
 
 bool looks_framed(std::span<const std::byte> bytes) noexcept {
@@ -661,13 +682,17 @@ result<unframed_stream> unframe_records(std::span<const std::byte> bytes) {
     off += record_header_bytes + size;
   }
   // A byte_count far beyond what all records carry would make us allocate and zero-fill a huge
-  // stream from one corrupt field; no capture worth decoding lost 15 of every 16 bytes.
-  if (stream_end > 16 * payload_total + (1u << 20)) {
+  // stream from one corrupt field (a 63 MB file once asked for 2.95 GB). The stream may hold at
+  // most as many zero-filled bytes as the records carry, plus 64 KiB for short captures: memory
+  // stays within twice the file, and no capture worth decoding lost more than half its packets.
+  constexpr std::uint64_t slack_bytes = 64 * 1024;
+  if (stream_end > 2 * payload_total + slack_bytes) {
     std::ostringstream os;
     os << "framed records: the record at byte offset " << furthest_record
        << " places its payload at stream offset " << stream_end
        << ", but all records together carry only " << payload_total
-       << " bytes; its byte_count is corrupt";
+       << " bytes; its byte_count is corrupt (the stream is bounded to twice the payload carried, "
+       << "plus " << slack_bytes << " bytes, rather than zero-filling the difference)";
     return fail(error_kind::invalid_capture, os.str());
   }
   out.packets = records.size();

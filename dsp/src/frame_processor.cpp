@@ -68,28 +68,23 @@ std::string processing_id(const processing_options& o) {
          ";rd=noncoherent-sum;snr=dtft-peak/mean-free-cells";
 }
 
-result<background_model> build_background_model(const radar_cube& bg, const radar_config& cfg, window_kind window) {
-  const auto& d = cfg.derived;
-  if (bg.channels != d.num_virtual || bg.samples != d.num_samples) {
-    return fail(error_kind::mismatch, "background capture has " + std::to_string(bg.channels) + " channels x " +
-                                          std::to_string(bg.samples) + " samples, the config (" + cfg.source + ") " +
-                                          std::to_string(d.num_virtual) + " x " + std::to_string(d.num_samples));
-  }
-  if (bg.frames <= 0 || bg.loops <= 0 || bg.data.size() != static_cast<std::size_t>(bg.frames) * bg.frame_size()) {
-    return fail(error_kind::invalid_argument, "background capture is empty");
-  }
+// The mean over frames × loops of each channel's chirp, accumulated in double in (frame, loop,
+// channel) order whatever the chirps come from, so the cube and the streamed model agree bit for bit.
+template <class ChirpAt>
+background_model background_model::from_chirps(int channels, int samples, int frames, int loops, window_kind window,
+                                               ChirpAt&& chirp_at) {
   background_model m;
-  m.channels_ = bg.channels;
-  m.samples_ = bg.samples;
+  m.channels_ = channels;
+  m.samples_ = samples;
   m.window_ = window;
-  m.chirps_ = bg.frames * bg.loops;
-  const int n = bg.samples;
+  m.chirps_ = frames * loops;
+  const int n = samples;
   const auto w = make_window(window, n);
-  std::vector<std::complex<double>> acc(static_cast<std::size_t>(bg.channels) * n);
-  for (int f = 0; f < bg.frames; ++f) {
-    for (int l = 0; l < bg.loops; ++l) {
-      for (int v = 0; v < bg.channels; ++v) {
-        const cfloat* x = &bg.at(f, l, v, 0);
+  std::vector<std::complex<double>> acc(static_cast<std::size_t>(channels) * n);
+  for (int f = 0; f < frames; ++f) {
+    for (int l = 0; l < loops; ++l) {
+      for (int v = 0; v < channels; ++v) {
+        const cfloat* x = chirp_at(f, l, v);
         auto* a = acc.data() + static_cast<std::size_t>(v) * n;
         for (int i = 0; i < n; ++i) a[i] += std::complex<double>(x[i]);
       }
@@ -102,6 +97,44 @@ result<background_model> build_background_model(const radar_cube& bg, const rada
   }
   m.spectrum_.resize(acc.size());
   fft_of_windowed(m.time_, m.spectrum_, n);
+  return m;
+}
+
+result<background_model> build_background_model(const radar_cube& bg, const radar_config& cfg, window_kind window) {
+  const auto& d = cfg.derived;
+  if (bg.channels != d.num_virtual || bg.samples != d.num_samples) {
+    return fail(error_kind::mismatch, "background capture has " + std::to_string(bg.channels) + " channels x " +
+                                          std::to_string(bg.samples) + " samples, the config (" + cfg.source + ") " +
+                                          std::to_string(d.num_virtual) + " x " + std::to_string(d.num_samples));
+  }
+  if (bg.frames <= 0 || bg.loops <= 0 || bg.data.size() != static_cast<std::size_t>(bg.frames) * bg.frame_size()) {
+    return fail(error_kind::invalid_argument, "background capture is empty");
+  }
+  return background_model::from_chirps(bg.channels, bg.samples, bg.frames, bg.loops, window,
+                                        [&bg](int f, int l, int v) { return &bg.at(f, l, v, 0); });
+}
+
+result<background_model> build_background_model(frame_source& bg, const radar_config& cfg, const capture_layout& layout,
+                                                 window_kind window) {
+  const auto& d = cfg.derived;
+  if (bg.frames() == 0 || d.num_loops <= 0) return fail(error_kind::invalid_argument, "background capture is empty");
+  const std::size_t n = static_cast<std::size_t>(d.num_samples), v = static_cast<std::size_t>(d.num_virtual);
+  std::vector<cfloat> frame(static_cast<std::size_t>(d.num_loops) * v * n);
+  int decoded = -1;
+  std::optional<error> failed;
+  auto m = background_model::from_chirps(
+      d.num_virtual, d.num_samples, static_cast<int>(bg.frames()), d.num_loops, window,
+      [&](int f, int l, int c) -> const cfloat* {
+        if (f != decoded && !failed) {
+          // One decode per frame, on its first chirp; an error stops further reads and is returned below.
+          auto bytes = bg.frame(static_cast<std::size_t>(f));
+          if (!bytes) failed = bytes.error();
+          else if (auto r = decode_frame(*bytes, cfg, layout, frame); !r) failed = r.error();
+          decoded = f;
+        }
+        return frame.data() + (static_cast<std::size_t>(l) * v + static_cast<std::size_t>(c)) * n;
+      });
+  if (failed) return tl::unexpected(*failed);
   return m;
 }
 

@@ -9,111 +9,14 @@
 
 #include "llmaterial/dsp/frame_processor.hpp"
 #include "llmaterial/dsp/physical_optics.hpp"
+#include "llmaterial/pipeline/capture_source.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/frame_analyzer.hpp"
+#include "measure_stream.hpp"
 
 namespace llmaterial::pipeline {
 
-
-namespace {
-
-double ms_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-
-dsp::target_stats to_stats(const dsp::target_measurement& m, const dsp::decode_report& report) {
-  dsp::target_stats s;
-  s.range_m = m.range_m;
-  s.range_std_m = m.range_std_m;
-  s.angle_deg = m.angle_deg;
-  s.angle_std_deg = m.angle_std_deg;
-  s.velocity_mps = m.velocity_mps;
-  s.velocity_std_mps = m.velocity_std_mps;
-  s.snr_linear = m.snr_linear;
-  s.snr_std_linear = m.snr_std_linear;
-  s.frames = m.frames;
-  s.noise_cells = m.noise_cells;
-  s.integrated_samples = m.integrated_samples;
-  s.azimuth_elements = m.azimuth_elements;
-  s.clipped_fraction = report.total_components
-                           ? static_cast<double>(report.clipped_samples) / static_cast<double>(report.total_components)
-                           : 0.0;
-  s.at_fov_edge = m.at_fov_edge || m.at_window_edge;
-  return s;
-}
-
-dsp::target_options effective_options(const measure_options& req) {
-  dsp::target_options o = req.processing;
-  o.window = req.window;
-  return o;
-}
-
-struct measured {
-  dsp::decoded_capture capture;
-  std::optional<dsp::layout_detection> detection;
-  dsp::target_measurement target;
-  std::optional<dsp::background_model> background;
-};
-
-// decode → background model → target over all frames: shared by analyze, calibrate and the
-// reference capture, so all three see identical processing.
-result<measured> measure_capture(const capture_data& capture, const measure_options& req, const dsp::radar_config& cfg,
-                                 const capture_data* background, const std::optional<dsp::background_model>& bg_in,
-                                 stage_timings& t, bool is_reference = false) {
-  auto t0 = std::chrono::steady_clock::now();
-  measured m;
-  auto cap = decode(capture, cfg, req.layout, &m.detection);
-  if (!cap) return tl::unexpected(cap.error());
-  m.capture = std::move(*cap);
-  m.background = bg_in;
-  const auto opts = effective_options(req);
-  if (!m.background && background) {
-    auto bg = decode(*background, cfg, req.layout);
-    if (!bg) return tl::unexpected(error{bg.error().kind, "background: " + bg.error().message, bg.error().where});
-    auto model = dsp::build_background_model(bg->cube, cfg, opts.processing.range_window);
-    if (!model) return tl::unexpected(from_dsp(model.error(), "background " + background->name));
-    m.background = std::move(*model);
-  }
-  t.decode_ms += ms_since(t0);
-  t0 = std::chrono::steady_clock::now();
-  const dsp::target_hint* hint = (req.hint && !is_reference) ? &*req.hint : nullptr;
-  auto tm = dsp::measure_target(m.capture.cube, cfg, opts, m.background ? &*m.background : nullptr, hint);
-  if (!tm) return tl::unexpected(from_dsp(tm.error(), capture.name));
-  m.target = std::move(*tm);
-  t.dsp_ms += ms_since(t0);
-  return m;
-}
-
-result<analysis_maps> compute_maps(const measured& m, const dsp::radar_config& cfg, const dsp::target_options& opts) {
-  auto proc = dsp::frame_processor::create(cfg, opts.processing);
-  if (!proc) return tl::unexpected(from_dsp(proc.error()));
-  if (m.background) {
-    auto r = proc->set_background(*m.background);
-    if (!r) return tl::unexpected(from_dsp(r.error()));
-  }
-  const auto& cube = m.capture.cube;
-  auto r = proc->process(cube.frame(cube.frames - 1));
-  if (!r) return tl::unexpected(from_dsp(r.error()));
-  proc->compute_ra_map(m.target.cell.doppler_bin);
-  auto to_map = [](const dsp::power_map& p, std::span<const double> rows, std::span<const double> cols,
-                   std::string rl, std::string cl) {
-    map2d out;
-    out.rows = p.rows;
-    out.cols = p.cols;
-    out.values = p.values;
-    out.row_axis.assign(rows.begin(), rows.end());
-    out.col_axis.assign(cols.begin(), cols.end());
-    out.row_label = std::move(rl);
-    out.col_label = std::move(cl);
-    return out;
-  };
-  analysis_maps maps;
-  maps.rd = to_map(proc->rd_map(), proc->range_axis_m(), proc->velocity_axis_mps(), "range_m", "velocity_mps");
-  maps.ra = to_map(proc->ra_map(), proc->range_axis_m(), proc->angle_axis_deg(), "range_m", "angle_deg");
-  maps.frame = static_cast<int>(cube.frames) - 1;
-  return maps;
-}
-
-}  // namespace
 
 std::optional<dsp::lane_layout> lane_layout_from_string(const std::string& s) {
   if (s == "raw") return dsp::lane_layout::raw;
@@ -135,18 +38,25 @@ result<dsp::radar_config> parse_config(std::string_view text, const std::string&
 
 result<dsp::decoded_capture> decode(const capture_data& capture, const dsp::radar_config& cfg,
                                     const layout_request& layout, std::optional<dsp::layout_detection>* detection) {
-  if (capture.bytes.empty()) return fail(error_kind::invalid_capture, "the capture is empty (0 bytes)", capture.name);
-  dsp::capture_layout l = dsp::default_layout(cfg);
+  std::vector<std::byte> from_files;
+  if (capture.from_files) {
+    auto b = capture_stream_bytes(capture);
+    if (!b) return tl::unexpected(b.error());
+    from_files = std::move(*b);
+  }
+  const std::span<const std::byte> bytes = capture.from_files ? std::span<const std::byte>(from_files) : capture.bytes;
+  if (bytes.empty()) return fail(error_kind::invalid_capture, "the capture is empty (0 bytes)", capture.name);
+  dsp::capture_layout l = resolve_layout(cfg, layout);
   if (layout.auto_detect) {
-    auto det = dsp::detect_layout(capture.bytes, cfg);
+    auto det = dsp::detect_layout(bytes, cfg);
     if (!det) return tl::unexpected(from_dsp(det.error(), capture.name));
     l = det->best();
+    if (layout.lanes) l.lanes = *layout.lanes;
+    if (layout.iq) l.iq = *layout.iq;
+    if (layout.num_lanes) l.num_lanes = *layout.num_lanes;
     if (detection) *detection = std::move(*det);
   }
-  if (layout.lanes) l.lanes = *layout.lanes;
-  if (layout.iq) l.iq = *layout.iq;
-  if (layout.num_lanes) l.num_lanes = *layout.num_lanes;
-  auto dec = dsp::decode_capture(capture.bytes, cfg, l);
+  auto dec = dsp::decode_capture(bytes, cfg, l);
   if (!dec) return tl::unexpected(from_dsp(dec.error(), capture.name));
   return std::move(*dec);
 }
@@ -220,10 +130,16 @@ result<dsp::calibration> calibrate(const dsp::radar_config& cfg, const capture_d
     os << "the sphere diameter must be a positive number of metres (got " << sphere_diameter_m << ")";
     return fail(error_kind::invalid_argument, os.str(), "sphere_diameter_m");
   }
+  // The sphere's frames are streamed through the same processor and steps as analyze's.
   stage_timings t;
-  auto m = measure_capture(sphere, options, cfg, background, std::nullopt, t);
+  std::optional<dsp::background_model> model;
+  auto proc = detail::make_processor(cfg, options, background, model, t);
+  if (!proc) return tl::unexpected(proc.error());
+  auto src = open_capture(sphere, cfg, options.layout);
+  if (!src) return tl::unexpected(src.error());
+  auto m = detail::measure_source(*proc, *src, options, options.hint ? &*options.hint : nullptr, sphere.name);
   if (!m) return tl::unexpected(m.error());
-  auto cal = dsp::make_calibration(to_stats(m->target, m->capture.report), sphere_diameter_m, cfg,
+  auto cal = dsp::make_calibration(detail::to_stats(m->target, m->report), sphere_diameter_m, cfg,
                                    dsp::processing_id(options.processing.processing));
   if (!cal) return tl::unexpected(from_dsp(cal.error(), sphere.name));
   cal->source = sphere.name;
@@ -232,49 +148,19 @@ result<dsp::calibration> calibrate(const dsp::radar_config& cfg, const capture_d
 }
 
 result<analysis> analyze(const dsp::radar_config& cfg, const capture_data& capture, const analyze_options& req) {
-  analysis a;
-  a.cfg = cfg;
-  a.processing_id = dsp::processing_id(req.measure.processing.processing);
-  if (req.calibration) {
-    auto ok = check_calibration(*req.calibration, cfg, req.measure,
-                                req.calibration_name.empty() ? std::string("calibration") : req.calibration_name);
-    if (!ok) return tl::unexpected(ok.error());
-  }
-  auto m = measure_capture(capture, req.measure, cfg, req.background, std::nullopt, a.timings);
-  if (!m) return tl::unexpected(m.error());
-
-  auto t0 = std::chrono::steady_clock::now();
-  dsp::em_options em_opt;
-  em_opt.geometry = req.geometry;
-  em_opt.pec_model = physical_optics_pec_model(cfg);
-  em_opt.pec_estimator = physical_optics_pec_estimator(cfg);
-  if (req.reference) {
-    auto ref = measure_capture(*req.reference, req.measure, cfg, nullptr, m->background, a.timings, true);
-    if (!ref) return tl::unexpected(error{ref.error().kind, "reference: " + ref.error().message, ref.error().where});
-    em_opt.reference = dsp::reference_measurement{to_stats(ref->target, ref->capture.report)};
-  }
-  t0 = std::chrono::steady_clock::now();
-  auto em = dsp::estimate_em(to_stats(m->target, m->capture.report), req.calibration ? &*req.calibration : nullptr, cfg, em_opt);
-  if (!em) return tl::unexpected(from_dsp(em.error(), capture.name));
-  a.timings.em_ms = ms_since(t0);
-
-  a.em = std::move(*em);
-  a.target = m->target;
-  a.capture.name = capture.name;
-  a.capture.files = capture.files;
-  a.capture.report = m->capture.report;
-  a.capture.detection = std::move(m->detection);
-  if (req.background) a.background_name = req.background->name;
-  if (req.reference) a.reference_name = req.reference->name;
-  if (req.calibration) a.calibration_name = req.calibration_name.empty() ? req.calibration->source : req.calibration_name;
-  a.geometry = req.geometry;
-  if (req.maps) {
-    t0 = std::chrono::steady_clock::now();
-    auto maps = compute_maps(*m, cfg, effective_options(req.measure));
-    if (!maps) return tl::unexpected(maps.error());
-    a.maps = std::move(*maps);
-    a.timings.maps_ms = ms_since(t0);
-  }
+  auto analyzer = frame_analyzer::create(cfg, req);
+  if (!analyzer) return tl::unexpected(analyzer.error());
+  const auto t1 = std::chrono::steady_clock::now();
+  auto src = open_capture(capture, cfg, req.measure.layout);
+  if (!src) return tl::unexpected(src.error());
+  const double open_ms = detail::ms_since(t1);
+  auto a = analyzer->analyze(*src, capture);
+  if (!a) return tl::unexpected(a.error());
+  // create() planned FFTW and built the background model and reference once; for one capture
+  // that is part of its cost.
+  const auto& setup = analyzer->setup_timings();
+  a->timings.decode_ms += open_ms + setup.decode_ms;
+  a->timings.dsp_ms += setup.dsp_ms;
   return a;
 }
 

@@ -2,10 +2,14 @@
 #include "llmaterial/pipeline/contract_json.hpp"
 #include "llmaterial/pipeline/image_io.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <regex>
+#include <utility>
 
 namespace llmaterial::pipeline {
 
@@ -46,15 +50,14 @@ tl::expected<std::string, std::string> read_text_file(const fs::path& path, std:
   return std::string(reinterpret_cast<const char*>(data->data()), data->size());
 }
 
-tl::expected<capture_bytes, std::string> read_capture_files(const fs::path& path) {
-  // 16 GiB: far beyond any tabletop capture, but a bound all the same.
-  constexpr std::size_t max_capture = std::size_t{16} << 30;
-  capture_bytes out;
-  auto first = read_binary(path, max_capture);
-  if (!first) return tl::unexpected(first.error());
-  if (first->empty()) return tl::unexpected("capture " + path.string() + " is empty (0 bytes)");
-  out.bytes = std::move(*first);
-  out.files.push_back(path);
+tl::expected<std::vector<fs::path>, std::string> capture_file_set(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return tl::unexpected("cannot read " + path.string() + ": no such file");
+  if (fs::is_directory(path, ec)) return tl::unexpected("cannot read " + path.string() + ": it is a directory, not a file");
+  const auto size = fs::file_size(path, ec);
+  if (ec) return tl::unexpected("cannot read " + path.string() + ": " + ec.message());
+  if (size == 0) return tl::unexpected("capture " + path.string() + " is empty (0 bytes)");
+  std::vector<fs::path> files{path};
   // DCA1000EVM_CLI splits at maxRecFileSize without regard to frames: _Raw_0, _Raw_1, … form one stream.
   static const std::regex raw_name(R"((.*_Raw_)0\.bin)");
   std::smatch m;
@@ -62,15 +65,126 @@ tl::expected<capture_bytes, std::string> read_capture_files(const fs::path& path
   if (std::regex_match(name, m, raw_name)) {
     for (int i = 1;; ++i) {
       const fs::path next = path.parent_path() / (m[1].str() + std::to_string(i) + ".bin");
-      std::error_code ec;
       if (!fs::exists(next, ec)) break;
-      auto part = read_binary(next, max_capture);
-      if (!part) return tl::unexpected(part.error());
-      out.bytes.insert(out.bytes.end(), part->begin(), part->end());
-      out.files.push_back(next);
+      if (fs::is_directory(next, ec)) return tl::unexpected("cannot read " + next.string() + ": it is a directory, not a file");
+      files.push_back(next);
     }
   }
+  return files;
+}
+
+tl::expected<capture_bytes, std::string> read_capture_files(const fs::path& path) {
+  // 16 GiB: far beyond any tabletop capture, but a bound all the same.
+  constexpr std::size_t max_capture = std::size_t{16} << 30;
+  auto files = capture_file_set(path);
+  if (!files) return tl::unexpected(files.error());
+  capture_bytes out;
+  for (const auto& f : *files) {
+    auto part = read_binary(f, max_capture);
+    if (!part) return tl::unexpected(part.error());
+    if (out.bytes.empty()) out.bytes = std::move(*part);
+    else out.bytes.insert(out.bytes.end(), part->begin(), part->end());
+  }
+  out.files = std::move(*files);
   return out;
+}
+
+// ---- file_frame_source
+
+struct file_frame_source::part {
+  std::string path;
+  int fd = -1;
+  std::uint64_t begin = 0;  // stream offset of the file's first byte
+  std::uint64_t size = 0;
+  part(std::string p, int f, std::uint64_t b, std::uint64_t s) : path(std::move(p)), fd(f), begin(b), size(s) {}
+  part(part&& o) noexcept : path(std::move(o.path)), fd(std::exchange(o.fd, -1)), begin(o.begin), size(o.size) {}
+  part& operator=(part&& o) noexcept {
+    if (this != &o) {
+      if (fd >= 0) ::close(fd);
+      path = std::move(o.path);
+      fd = std::exchange(o.fd, -1);
+      begin = o.begin;
+      size = o.size;
+    }
+    return *this;
+  }
+  ~part() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+file_frame_source::file_frame_source(std::vector<part> parts, std::size_t bytes_per_frame)
+    : parts_(std::move(parts)), bytes_per_frame_(bytes_per_frame) {
+  for (const auto& p : parts_) stream_bytes_ += p.size;
+}
+file_frame_source::file_frame_source(file_frame_source&&) noexcept = default;
+file_frame_source& file_frame_source::operator=(file_frame_source&&) noexcept = default;
+file_frame_source::~file_frame_source() = default;
+
+result<file_frame_source> file_frame_source::open(std::span<const std::string> files, std::size_t bytes_per_frame) {
+  std::vector<part> parts;
+  std::uint64_t at = 0;
+  for (const auto& f : files) {
+    const int fd = ::open(f.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return fail(error_kind::io, "cannot read " + f + ": " + std::strerror(errno));
+    const off_t size = ::lseek(fd, 0, SEEK_END);
+    if (size < 0) {
+      const int e = errno;
+      ::close(fd);
+      return fail(error_kind::io, "cannot read " + f + ": " + std::strerror(e));
+    }
+    // Frames are read in order (pass 1), then a few again: tell the kernel to read ahead.
+    ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+    parts.emplace_back(f, fd, at, static_cast<std::uint64_t>(size));
+    at += static_cast<std::uint64_t>(size);
+  }
+  return file_frame_source(std::move(parts), bytes_per_frame);
+}
+
+std::uint64_t file_frame_source::stream_bytes() const noexcept { return stream_bytes_; }
+std::size_t file_frame_source::frames() const noexcept {
+  return bytes_per_frame_ ? static_cast<std::size_t>(stream_bytes_ / bytes_per_frame_) : 0;
+}
+std::size_t file_frame_source::bytes_per_frame() const noexcept { return bytes_per_frame_; }
+
+dsp::result<void> file_frame_source::read(std::uint64_t at, std::span<std::byte> out) const {
+  if (at + out.size() > stream_bytes_) {
+    return dsp::fail(dsp::error_kind::invalid_argument, "read of " + std::to_string(out.size()) + " bytes at stream offset " +
+                                                            std::to_string(at) + " beyond the stream's " +
+                                                            std::to_string(stream_bytes_) + " bytes");
+  }
+  std::size_t done = 0;
+  for (const auto& p : parts_) {
+    if (done == out.size()) break;
+    const std::uint64_t pos = at + done;
+    if (pos >= p.begin + p.size) continue;
+    std::uint64_t off = pos - p.begin;
+    std::size_t want = static_cast<std::size_t>(std::min<std::uint64_t>(out.size() - done, p.size - off));
+    while (want > 0) {
+      const ssize_t n = ::pread(p.fd, out.data() + done, want, static_cast<off_t>(off));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        return dsp::fail(dsp::error_kind::invalid_capture,
+                         "cannot read " + p.path + " at byte offset " + std::to_string(off) + ": " +
+                             (n < 0 ? std::string(std::strerror(errno)) : std::string("the file is shorter than when it was opened")));
+      }
+      done += static_cast<std::size_t>(n);
+      off += static_cast<std::uint64_t>(n);
+      want -= static_cast<std::size_t>(n);
+    }
+  }
+  return {};
+}
+
+dsp::result<std::span<const std::byte>> file_frame_source::frame(std::size_t index) {
+  if (index >= frames()) {
+    return dsp::fail(dsp::error_kind::invalid_argument, "frame " + std::to_string(index) + " requested from a stream of " +
+                                                            std::to_string(frames()) + " frames");
+  }
+  buffer_.resize(bytes_per_frame_);  // once: every frame has this size
+  auto r = read(static_cast<std::uint64_t>(index) * bytes_per_frame_, buffer_);
+  if (!r) return tl::unexpected(r.error());
+  return std::span<const std::byte>(buffer_);
 }
 
 tl::expected<void, std::string> write_file_atomic(const fs::path& path, const void* data, std::size_t size) {
@@ -92,13 +206,22 @@ tl::expected<void, std::string> write_file_atomic(const fs::path& path, const vo
 }
 
 result<capture_data> read_capture(const fs::path& path) {
-  auto bytes = read_capture_files(path);
-  if (!bytes) return fail(error_kind::io, bytes.error());
+  auto files = capture_file_set(path);
+  if (!files) return fail(error_kind::io, files.error());
   capture_data c;
-  c.bytes = std::move(bytes->bytes);
   c.name = path.string();
-  for (const auto& f : bytes->files) c.files.push_back(f.string());
+  for (const auto& f : *files) c.files.push_back(f.string());
+  c.from_files = true;
   return c;
+}
+
+result<std::vector<std::byte>> capture_stream_bytes(const capture_data& capture) {
+  if (!capture.from_files) return capture.bytes;
+  auto src = file_frame_source::open(capture.files, 0);
+  if (!src) return tl::unexpected(src.error());
+  std::vector<std::byte> bytes(static_cast<std::size_t>(src->stream_bytes()));
+  if (auto r = src->read(0, bytes); !r) return tl::unexpected(from_dsp(r.error(), capture.name));
+  return bytes;
 }
 
 result<dsp::radar_config> read_config(const fs::path& path) {

@@ -613,6 +613,37 @@ TEST(CaptureCodec, MalformedRecordNamesTheByteOffset) {
   EXPECT_NE(r.error().message.find("byte offset 1470"), std::string::npos) << r.error().message;
 }
 
+TEST(CaptureCodec, CorruptByteCountIsBoundedByThePayload) {
+  // 64 records of 1456 bytes (93 KiB); the 41st claims a byte_count 1 MiB further on. The stream
+  // may zero-fill at most as much as the records carry (+ 64 KiB), so this is refused with the
+  // record's offset instead of a 1 MiB stream (which a 16× bound used to accept: 63 MB → 2.95 GB).
+  std::vector<std::byte> payload(1456, std::byte{3});
+  std::vector<std::byte> framed;
+  for (std::uint32_t i = 0; i < 64; ++i) {
+    const std::uint64_t at = i == 40 ? (std::uint64_t{1} << 20) : std::uint64_t{i} * 1456;
+    const auto r = record(i + 1, at, payload);
+    framed.insert(framed.end(), r.begin(), r.end());
+  }
+  ASSERT_TRUE(looks_framed(framed));
+  auto r = unframe_records(framed);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().kind, error_kind::invalid_capture);
+  EXPECT_NE(r.error().message.find("byte offset " + std::to_string(40 * 1470)), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("corrupt"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("bounded"), std::string::npos) << r.error().message;
+
+  // Within the bound (half the packets lost) the stream is still rebuilt, zero-filled.
+  framed.clear();
+  for (std::uint32_t i = 0; i < 64; i += 2) {
+    const auto rec = record(i + 1, std::uint64_t{i} * 1456, payload);
+    framed.insert(framed.end(), rec.begin(), rec.end());
+  }
+  r = unframe_records(framed);
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_EQ(r->bytes.size(), 63u * 1456);
+  EXPECT_EQ(r->lost_bytes, 31u * 1456);
+}
+
 // --- layout detection ------------------------------------------------------------------------
 
 TEST(CaptureCodec, DetectLayoutOnSyntheticTones) {

@@ -15,6 +15,7 @@
 #include "llmaterial/dsp/capture.hpp"
 #include "llmaterial/dsp/cfar.hpp"
 #include "llmaterial/dsp/error.hpp"
+#include "llmaterial/dsp/frame_source.hpp"
 #include "llmaterial/dsp/radar_config.hpp"
 #include "llmaterial/dsp/radar_cube.hpp"
 #include "llmaterial/dsp/window.hpp"
@@ -77,6 +78,11 @@ class background_model {
 
  private:
   friend result<background_model> build_background_model(const radar_cube&, const radar_config&, window_kind);
+  friend result<background_model> build_background_model(frame_source&, const radar_config&, const capture_layout&,
+                                                          window_kind);
+  template <class ChirpAt>
+  static background_model from_chirps(int channels, int samples, int frames, int loops, window_kind window,
+                                      ChirpAt&& chirp_at);
   int channels_ = 0, samples_ = 0, chirps_ = 0;
   window_kind window_ = window_kind::hann;
   std::vector<cfloat> time_, spectrum_;
@@ -87,6 +93,15 @@ class background_model {
 /// would erase the static objects we measure. Errors: mismatch when the cube's channels or
 /// samples differ from the config; invalid_argument for an empty cube.
 result<background_model> build_background_model(const radar_cube& background, const radar_config& cfg,
+                                                 window_kind range_window = window_kind::hann);
+
+/// The same model from the frames of a header-less empty-scene stream, decoded one frame at a
+/// time in `layout` into one reused frame buffer: bit-identical to build_background_model of the
+/// decoded cube, in memory of one frame. Errors: invalid_argument for a source without frames;
+/// invalid_capture as decode_frame (a frame of the wrong size, a layout the config cannot be
+/// decoded in); what the source's frame() reports.
+result<background_model> build_background_model(frame_source& background, const radar_config& cfg,
+                                                 const capture_layout& layout,
                                                  window_kind range_window = window_kind::hann);
 
 /// A row-major power map with its axes.

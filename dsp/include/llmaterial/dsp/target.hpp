@@ -7,6 +7,7 @@
 
 #include "llmaterial/dsp/error.hpp"
 #include "llmaterial/dsp/frame_processor.hpp"
+#include "llmaterial/dsp/frame_source.hpp"
 #include "llmaterial/dsp/radar_config.hpp"
 #include "llmaterial/dsp/radar_cube.hpp"
 
@@ -55,6 +56,9 @@ struct target_measurement {
   bool at_fov_edge = false;         ///< angle within edge_margin_deg of ±fov_deg (or beyond)
   bool hint_used = false;
   bool background_subtracted = false;
+  /// Components at the int16 rails over all frames (each counted once), when measured from bytes
+  /// (the frame_source overload); 0 from a cube, whose decode_report already has the count.
+  std::size_t clipped_components = 0;
   std::vector<frame_measurement> per_frame;
   std::vector<detection> detections; ///< CFAR detections of the last frame (for the UI)
 };
@@ -71,5 +75,17 @@ result<target_measurement> measure_target(const radar_cube& scene, const radar_c
                                           const target_options& options = {},
                                           const background_model* background = nullptr,
                                           const target_hint* hint = nullptr);
+
+/// The same two passes over the frames of a header-less stream, in constant memory: each frame is
+/// read from `frames` and decoded fused with the windowing (process_capture in `layout`) by
+/// `processor`, whose processing options and background are used; pass 2 re-reads only the frames
+/// whose own pick was another cell. Bit-identical to the cube overload on the decoded capture with
+/// the same options and background; also counts clipped_components. The processor is reusable
+/// afterwards (its state is that of the last frame processed). Errors: as the cube overload;
+/// invalid_capture for a frame of the wrong size or a layout the config cannot be decoded in;
+/// what frames.frame() reports.
+result<target_measurement> measure_target(frame_processor& processor, frame_source& frames,
+                                          const capture_layout& layout, const target_window& window,
+                                          const measure_options& measure, const target_hint* hint = nullptr);
 
 }  // namespace llmaterial::dsp

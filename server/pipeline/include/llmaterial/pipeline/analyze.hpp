@@ -18,12 +18,14 @@
 
 namespace llmaterial::pipeline {
 
-/// A capture in memory: the stream's bytes (a `_Raw_0`, `_Raw_1`, … set already joined) and
-/// where it came from, for messages and the JSON. Owns its bytes.
+/// A capture: the stream's bytes in memory (an upload), or the files that hold it on disk (a
+/// `_Raw_0`, `_Raw_1`, … set, read frame by frame when analysed), and where it came from, for
+/// messages and the JSON. Owns its bytes.
 struct capture_data {
-  std::vector<std::byte> bytes;
+  std::vector<std::byte> bytes;    ///< the stream, unless from_files
   std::string name;                ///< file path or upload name ("capture.bin")
-  std::vector<std::string> files;  ///< the files joined into the stream, in order (empty for uploads)
+  std::vector<std::string> files;  ///< the files of the stream, in order (empty for uploads)
+  bool from_files = false;         ///< the stream is `files` (read_capture); `bytes` stays empty
 };
 
 /// How to read the capture bytes; unset fields come from the .cfg (default_layout).
@@ -62,8 +64,8 @@ struct analysis_maps {
 
 /// Wall-clock time of each stage, in milliseconds.
 struct stage_timings {
-  double decode_ms = 0;      ///< bytes → complex cube (capture, background, reference)
-  double dsp_ms = 0;         ///< processing chain and target measurement
+  double decode_ms = 0;      ///< opening the streams, layout check, background model (frames are decoded fused into dsp)
+  double dsp_ms = 0;         ///< decode + processing chain and target measurement, frame by frame
   double em_ms = 0;          ///< σ, ρ, Γ_f, ε_r with σ_PEC
   double maps_ms = 0;
 };
@@ -94,7 +96,8 @@ struct analysis {
 /// Parses .cfg text; `source` names it in messages ("radar.cfg").
 result<dsp::radar_config> parse_config(std::string_view text, const std::string& source);
 
-/// Decodes a capture with `cfg` and the layout request. Errors: invalid_capture, invalid_config.
+/// Decodes a whole capture into a cube with `cfg` and the layout request (memory grows with the
+/// capture: analyze and calibrate do not use it). Errors: invalid_capture, invalid_config, io.
 result<dsp::decoded_capture> decode(const capture_data& capture, const dsp::radar_config& cfg,
                                     const layout_request& layout,
                                     std::optional<dsp::layout_detection>* detection = nullptr);
@@ -105,11 +108,13 @@ dsp::sigma_pec_model physical_optics_pec_model(const dsp::radar_config& cfg);
 /// The same for flat faces placed by their measured azimuth, with the placement uncertainty (physics.md §7).
 dsp::sigma_pec_estimator physical_optics_pec_estimator(const dsp::radar_config& cfg);
 
-/// conventions.md `analyze`. Errors: invalid_capture, invalid_config, mismatch (calibration or
+/// conventions.md `analyze`: a frame_analyzer (frame_analyzer.hpp) run over the capture's frames,
+/// read one at a time from memory or from its files. Errors: invalid_capture, invalid_config, mismatch (calibration or
 /// background that does not fit the capture's config), no_target, invalid_argument.
 result<analysis> analyze(const dsp::radar_config& cfg, const capture_data& capture, const analyze_options& options);
 
-/// conventions.md `calibrate`: measures the metal sphere (diameter in metres) and returns the
+/// conventions.md `calibrate`: measures the metal sphere (diameter in metres), frame by frame as
+/// analyze does, and returns the
 /// calibration; `created_utc` is now and `source` the capture's name.
 result<dsp::calibration> calibrate(const dsp::radar_config& cfg, const capture_data& sphere,
                                    const capture_data* background, const measure_options& options,
