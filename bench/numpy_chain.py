@@ -193,7 +193,7 @@ class Chain:
         fd = m_bins / (c["l"] * c["loop_period"])
         return np.exp(-2j * np.pi * fd * c["slot"] * c["chirp_period"])
 
-    def frame(self, buf):
+    def frame(self, buf, ra_map=True):
         c = self.cfg
         n, l, v, zd = c["n"], c["l"], c["v"], self.zd
         x = decode(buf, c)
@@ -311,14 +311,18 @@ class Chain:
             lo, hi = max(-90.0, g - 0.5), min(90.0, g + 0.5)
             out[name], _ = golden_max(lambda t: float(f(self.steer(t))[0]), lo, hi, 1e-4)
 
-        # RA map at zero Doppler: zero-padded azimuth FFT per range bin.
-        ra_in = np.zeros((n, self.M_FFT), np.complex64)
-        ra_in[:, self.az_index] = dop[zd][az, :].T
-        ra = np.abs(np.fft.ifft(ra_in, axis=1)[:, self.ra_bins] * self.M_FFT) ** 2 / ne ** 2
+        # RA map at zero Doppler: zero-padded azimuth FFT per range bin (analyze makes it once per
+        # capture, not per frame: numpy_analyze.py passes ra_map=False).
+        ra = None
+        if ra_map:
+            ra_in = np.zeros((n, self.M_FFT), np.complex64)
+            ra_in[:, self.az_index] = dop[zd][az, :].T
+            ra = np.abs(np.fft.ifft(ra_in, axis=1)[:, self.ra_bins] * self.M_FFT) ** 2 / ne ** 2
 
         return dict(range_m=range_m, velocity_mps=velocity, angle_capon_deg=out["capon"],
                     angle_bartlett_deg=out["bartlett"], snr_db=snr_db, noise_cells=int((~mask).sum()),
-                    detections=int(len(det_r)), peak_adc=float(peak_adc), ra_shape=ra.shape)
+                    detections=int(len(det_r)), peak_adc=float(peak_adc), ra_shape=None if ra is None else ra.shape,
+                    cell=(k, d), peak_power=peak_power, noise=noise)
 
 
 def main():
