@@ -35,13 +35,15 @@ pipeline::result<std::vector<std::byte>> stream_of(const emulate_cli& o, std::st
   if (!o.capture.empty()) {
     auto cap = pipeline::read_capture(o.capture);
     if (!cap) return tl::unexpected(cap.error());
+    auto bytes = pipeline::capture_stream_bytes(*cap);  // the emulator holds the whole stream to loop it
+    if (!bytes) return tl::unexpected(bytes.error());
     what = o.capture;
-    if (dsp::looks_framed(cap->bytes)) {
-      auto un = dsp::unframe_records(cap->bytes);
+    if (dsp::looks_framed(*bytes)) {
+      auto un = dsp::unframe_records(*bytes);
       if (!un) return tl::unexpected(pipeline::from_dsp(un.error(), o.capture));
       return std::move(un->bytes);
     }
-    return std::move(cap->bytes);
+    return std::move(*bytes);
   }
   // No capture: the demo scene's object, simulated into a temporary folder.
   char tmpl[] = "/tmp/llmaterial-emulate-XXXXXX";
@@ -53,13 +55,15 @@ pipeline::result<std::vector<std::byte>> stream_of(const emulate_cli& o, std::st
     if (c.name != o.object) continue;
     auto cap = pipeline::read_capture(dir / c.capture);
     if (!cap) return tl::unexpected(cap.error());
+    auto bytes = pipeline::capture_stream_bytes(*cap);
+    if (!bytes) return tl::unexpected(bytes.error());
     auto text = pipeline::read_text_file(demo->cfg_path);
     if (!text) return pipeline::fail(pipeline::error_kind::io, text.error());
     if (o.cfg.empty()) cfg_text = *text;
     what = "simulated " + o.object + " (demo scene)";
     std::error_code ec;
     fs::remove_all(dir, ec);
-    return std::move(cap->bytes);
+    return std::move(*bytes);
   }
   std::string names;
   for (const auto& c : demo->summary.captures) names += (names.empty() ? "" : ", ") + c.name;

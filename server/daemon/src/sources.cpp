@@ -17,6 +17,7 @@
 #include "llmaterial/ingest/radar_cli.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
 #include "llmaterial/pipeline/files.hpp"
+#include "llmaterial/pipeline/frame_analyzer.hpp"
 
 namespace llmaterial::daemon::detail {
 
@@ -79,8 +80,12 @@ struct source_entry {
   std::size_t identify_frames = 8;
   bool include_lossy = false;
   std::unique_ptr<ingest::live_source> src;
+  /// Made on the worker when first needed and again after the background or calibration
+  /// changed; only the worker holding `busy` touches it (one analysis per source at a time).
+  std::optional<pipeline::frame_analyzer> analyzer;
 
   std::mutex mu;  // everything below
+  bool analyzer_stale = true;
   std::deque<frame_copy> recent;    // the last keep() frames
   std::vector<frame_copy> block;    // frames gathered for the next (averaged) analysis
   std::vector<frame_copy> spare;    // buffers to reuse
@@ -343,24 +348,40 @@ void source_registry::on_frame(const std::shared_ptr<source_entry>& e, const ing
 
 void source_registry::analyze_block(const std::shared_ptr<source_entry>& e, std::vector<frame_copy> frames) {
   const auto t0 = clock_type::now();
-  pipeline::analyze_options ao;
-  ao.measure = e->measure;
-  ao.geometry = e->geometry;
-  ao.calibration = e->calibration;
-  ao.calibration_name = e->calibration_name;
-  std::optional<pipeline::capture_data> background;
-  {
-    std::lock_guard lk(e->mu);
-    background = e->background;
-  }
-  ao.background = background ? &*background : nullptr;
-  const bool maps_due = t0 - e->last_maps >= std::chrono::milliseconds(200);  // ≤ 5 map messages/s per source
-  ao.maps = maps_due;
   const std::uint64_t first = frames.front().number, last = frames.back().number;
   std::uint64_t lost = 0;
   for (const auto& f : frames) lost += f.lost_bytes;
-  const auto capture = capture_of(frames, e->id + " frames " + std::to_string(first) + "–" + std::to_string(last));
-  auto a = pipeline::analyze(e->cfg, capture, ao);
+  pipeline::result<pipeline::analysis> a = pipeline::fail(error_kind::internal, "not analysed");
+  bool stale = false;
+  std::optional<pipeline::capture_data> background;
+  std::optional<dsp::calibration> calibration;
+  std::string calibration_name;
+  {
+    std::lock_guard lk(e->mu);
+    stale = std::exchange(e->analyzer_stale, false);
+    if (stale || !e->analyzer) background = e->background, calibration = e->calibration, calibration_name = e->calibration_name;
+  }
+  if (stale || !e->analyzer) {
+    // FFTW plans, the background model and the calibration check: once, not per frame.
+    e->analyzer.reset();
+    pipeline::analyze_options ao;
+    ao.measure = e->measure;
+    ao.geometry = e->geometry;
+    ao.calibration = calibration;
+    ao.calibration_name = calibration_name;
+    ao.background = background ? &*background : nullptr;
+    auto made = pipeline::frame_analyzer::create(e->cfg, ao);
+    if (made) e->analyzer = std::move(*made);
+    else a = tl::unexpected(made.error());
+  }
+  const bool maps_due = t0 - e->last_maps >= std::chrono::milliseconds(200);  // ≤ 5 map messages/s per source
+  if (e->analyzer) {
+    e->analyzer->set_maps(maps_due);
+    std::vector<std::span<const std::byte>> spans;
+    spans.reserve(frames.size());
+    for (const auto& f : frames) spans.emplace_back(f.bytes);
+    a = e->analyzer->analyze(spans, e->id + " frames " + std::to_string(first) + "–" + std::to_string(last));
+  }
   const double dsp_ms = std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
   bool identify_due = false;
   {
@@ -438,9 +459,9 @@ void source_registry::start_identify(const std::shared_ptr<source_entry>& e, std
   {
     std::lock_guard lk(e->mu);
     req.background = e->background;
+    req.calibration_id = e->calibration_id;
   }
   req.geometry = e->geometry;
-  req.calibration_id = e->calibration_id;
   req.measure = e->measure;
   req.async = true;
   req.input_hashes["capture"] = hash_of({reinterpret_cast<const char*>(req.capture.bytes.data()), req.capture.bytes.size()});
@@ -652,7 +673,7 @@ void source_registry::handle(http_in& in, const reply_fn& reply) {
           if (!files) return reply(error_reply(files.error()));
           ingest::replay_options o;
           o.capture = body["capture"].get<std::string>();
-          o.frame_bytes = frame_bytes;
+          o.cfg = e->cfg;
           o.frame_period_s = e->cfg.frame.periodicity_ms / 1000.0;
           o.speed = *speed;
           o.loop = *loop;
@@ -735,6 +756,7 @@ void source_registry::handle(http_in& in, const reply_fn& reply) {
       {
         std::lock_guard lk(e->mu);
         e->background = std::move(cap);
+        e->analyzer_stale = true;
       }
       reply(json_reply(200, {{"id", e->id}, {"background", name}, {"frames", frames->size()}}));
     });
@@ -777,6 +799,7 @@ void source_registry::handle(http_in& in, const reply_fn& reply) {
         e->calibration = *cal;
         e->calibration_id = *stored;
         e->calibration_name = "calibration " + std::to_string(*stored) + " (" + name + ")";
+        e->analyzer_stale = true;
       }
       reply(json_reply(201, {{"id", *stored}, {"name", name}, {"active", make_active}, {"calibration", pipeline::calibration_to_json(*cal)}}));
     });

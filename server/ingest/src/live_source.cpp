@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "llmaterial/dsp/capture.hpp"
+#include "llmaterial/pipeline/capture_source.hpp"
 #include "llmaterial/pipeline/files.hpp"
 
 namespace llmaterial::ingest {
@@ -243,31 +244,26 @@ class replay_source final : public source_base {
     bool first = true;
     do {
       for (const auto& file : files_) {
+        // Frame by frame from the file (one frame in memory), as analyze reads captures.
         auto cap = pipeline::read_capture(file);
         if (!cap) return set_state(source_state::error, cap.error().text());
-        std::vector<std::byte> bytes = std::move(cap->bytes);
-        if (dsp::looks_framed(bytes)) {
-          auto un = dsp::unframe_records(bytes);
-          if (!un) return set_state(source_state::error, file.string() + ": " + un.error().message);
-          bytes = std::move(un->bytes);
-        }
-        const std::size_t frames = bytes.size() / o_.frame_bytes;
-        if (frames == 0) {
-          return set_state(source_state::error, file.string() + ": shorter than one frame (" + std::to_string(bytes.size()) +
-                                                    " bytes, a frame of this cfg is " + std::to_string(o_.frame_bytes) + ")");
-        }
-        if (bytes.size() % o_.frame_bytes)
-          warn(file.string() + ": the last " + std::to_string(bytes.size() % o_.frame_bytes) + " bytes are not a whole frame and are not replayed");
+        auto opened = pipeline::open_capture(*cap, o_.cfg, {});
+        if (!opened) return set_state(source_state::error, opened.error().text());
+        auto& src = *opened->frames;
+        const std::size_t frames = src.frames();
+        for (const auto& w : opened->report.warnings) warn(file.string() + ": " + w);
         if (first) {
           set_state(source_state::streaming);
           first = false;
         }
         for (std::size_t f = 0; f < frames; ++f) {
           if (!sleep_until(due)) return finish();
-          const std::span<const std::byte> frame(bytes.data() + f * o_.frame_bytes, o_.frame_bytes);
+          auto got = src.frame(f);
+          if (!got) return set_state(source_state::error, file.string() + ": frame " + std::to_string(f) + ": " + got.error().message);
+          const std::span<const std::byte> frame = *got;
           with_status([&](source_status& st) {
             ++st.counters.packets;  // a replayed frame counts as one "packet" of its bytes
-            st.counters.bytes += o_.frame_bytes;
+            st.counters.bytes += frame.size();
             ++st.counters.frames;
           });
           hand_on(number++, frame, 0);
@@ -320,7 +316,6 @@ pipeline::result<std::vector<fs::path>> replay_files(const fs::path& path) {
 
 std::unique_ptr<live_source> start_replay_source(replay_options options, frame_callback on_frame, state_callback on_state) {
   auto files = replay_files(options.capture);
-  if (options.frame_bytes == 0) options.frame_bytes = 1;
   if (!(options.speed > 0)) options.speed = 1;
   if (!files) {
     // The source still exists, in state error, so that GET /sources/{id} can say why.

@@ -211,6 +211,8 @@ result<void> frame_analyzer::set_background(dsp::background_model model) {
   return {};
 }
 
+void frame_analyzer::set_maps(bool maps) { s_->maps = maps; }
+
 const dsp::capture_layout& frame_analyzer::layout() const { return s_->layout; }
 const stage_timings& frame_analyzer::setup_timings() const { return s_->setup; }
 

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "llmaterial/dsp/radar_config.hpp"
 #include "llmaterial/ingest/dca1000_link.hpp"
 #include "llmaterial/ingest/stream_assembler.hpp"
 #include "llmaterial/pipeline/error.hpp"
@@ -89,7 +90,7 @@ std::unique_ptr<live_source> start_dca1000_source(dca1000_source_options options
 struct replay_options {
   /// One capture (a `_Raw_0.bin` pulls in its siblings) or every capture in a folder, in name order.
   std::filesystem::path capture;
-  std::size_t frame_bytes = 0;
+  dsp::radar_config cfg;        ///< the captures' radar config (frame size; framing is removed)
   double frame_period_s = 0.1;  ///< the cfg's frame periodicity
   double speed = 1.0;           ///< > 0; 2 = twice as fast; the period is frame_period_s / speed
   bool loop = false;

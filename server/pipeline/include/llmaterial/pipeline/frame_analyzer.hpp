@@ -53,6 +53,9 @@ class frame_analyzer {
   /// Replaces the background model (a live "record empty scene"). Errors: mismatch when its
   /// dimensions or range window differ from the config and processing.
   result<void> set_background(dsp::background_model model);
+  /// Whether the next analyses return the maps (a live source sends them a few times a second,
+  /// not with every frame).
+  void set_maps(bool maps);
   /// The layout analyze(frames) decodes live frames in.
   const dsp::capture_layout& layout() const;
   /// What create() spent on the background and reference captures.
