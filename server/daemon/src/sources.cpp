@@ -31,6 +31,7 @@ namespace {
 constexpr std::size_t max_sources = 8;         // running at once
 constexpr std::size_t max_kept_sources = 32;   // with the stopped ones
 constexpr int max_frames_per_request = 64;     // average, identify_frames, background/calibration frames
+constexpr std::size_t max_pending = 8;         // blocks waiting for the worker, per source
 
 struct frame_copy {
   std::uint64_t number = 0;
@@ -88,6 +89,7 @@ struct source_entry {
   bool analyzer_stale = true;
   std::deque<frame_copy> recent;    // the last keep() frames
   std::vector<frame_copy> block;    // frames gathered for the next (averaged) analysis
+  std::deque<std::vector<frame_copy>> pending;  // blocks waiting while the worker is busy (bounded)
   std::vector<frame_copy> spare;    // buffers to reuse
   bool busy = false;                // an analysis is on a worker
   bool identify_busy = false;
@@ -98,6 +100,7 @@ struct source_entry {
   clock_type::time_point last_maps{};
   std::vector<std::shared_ptr<frame_wait>> waits;
   std::atomic<bool> final_status_sent{false};
+  bool status_when_idle = false;  // the source ended while frames were still being analysed
   std::atomic<bool> ready{false};  // src is set: callbacks may look at it
 
   std::size_t keep() const { return std::max<std::size_t>({average, identify_frames, 1}); }
@@ -323,9 +326,14 @@ void source_registry::on_frame(const std::shared_ptr<source_entry>& e, const ing
       e->block.push_back(std::move(c));
       if (e->block.size() >= e->average) {
         if (e->busy) {
-          e->skipped += e->block.size();  // the worker is still on the previous block
-          for (auto& b : e->block) e->spare.push_back(std::move(b));
+          // The worker is still on an earlier block: this one waits, up to max_pending blocks;
+          // beyond that the oldest waiting block is dropped and counted, never queued without bound.
+          e->pending.push_back(std::move(e->block));
           e->block.clear();
+          while (e->pending.size() > max_pending) {
+            e->skipped += e->pending.front().size();
+            e->pending.pop_front();
+          }
         } else {
           e->busy = true;
           to_analyze = std::move(e->block);
@@ -427,10 +435,26 @@ void source_registry::analyze_block(const std::shared_ptr<source_entry>& e, std:
     }
     start_identify(e, std::move(recent), nullptr);
   }
-  std::lock_guard lk(e->mu);
-  for (auto& f : frames) e->spare.push_back(std::move(f));
-  while (e->spare.size() > 4) e->spare.pop_back();
-  e->busy = false;
+  std::vector<frame_copy> next;
+  bool send_status = false;
+  {
+    std::lock_guard lk(e->mu);
+    for (auto& f : frames) e->spare.push_back(std::move(f));
+    while (e->spare.size() > 4) e->spare.pop_back();
+    if (!e->pending.empty()) {
+      next = std::move(e->pending.front());
+      e->pending.pop_front();
+    } else {
+      e->busy = false;
+      send_status = std::exchange(e->status_when_idle, false);
+    }
+  }
+  if (!next.empty()) {
+    // The next waiting block, as a new task: other work on the pool gets its turn in between.
+    boost::asio::post(s_.workers, [this, e, next = std::move(next)]() mutable { analyze_block(e, std::move(next)); });
+    return;
+  }
+  if (send_status) broadcast_status(*e);  // the source's final state, after its last parameters
 }
 
 void source_registry::start_identify(const std::shared_ptr<source_entry>& e, std::vector<frame_copy> frames, const reply_fn* reply) {
@@ -612,8 +636,18 @@ void source_registry::handle(http_in& in, const reply_fn& reply) {
         auto on_frame = [this, weak](const ingest::source_frame& f) {
           if (auto sp = weak.lock()) this->on_frame(sp, f);
         };
-        auto on_state = [this, weak](ingest::source_state) {
-          if (auto sp = weak.lock(); sp && sp->ready) broadcast_status(*sp);
+        auto on_state = [this, weak](ingest::source_state st) {
+          auto sp = weak.lock();
+          if (!sp || !sp->ready) return;
+          if (st == ingest::source_state::stopped || st == ingest::source_state::error) {
+            // The final status comes after the last frame's parameters: deferred while busy.
+            std::lock_guard lk(sp->mu);
+            if (sp->busy) {
+              sp->status_when_idle = true;
+              return;
+            }
+          }
+          broadcast_status(*sp);
         };
         const std::size_t frame_bytes = e->cfg.derived.bytes_per_frame;
         if (e->type == "dca1000") {
