@@ -13,6 +13,12 @@ services:
     ports: ["127.0.0.1:8750:8750"]
     volumes: ["llmaterial-data:/data"]
     secrets: [llmaterial_token]
+    # Live DCA1000 sources (docs/live.md): the host's network, so the daemon owns 192.168.33.30
+    # and receives the card's datagrams, and NET_ADMIN, so its 32 MiB receive buffer is granted
+    # (net.core.rmem_max cannot be raised per container); the radar's CLI port passed through.
+    # network_mode: host
+    # cap_add: [NET_ADMIN]
+    # devices: ["/dev/ttyACM0:/dev/ttyACM0"]
     depends_on: [ollama]
     healthcheck:
       test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8750/healthz"]

@@ -435,7 +435,8 @@ TEST_F(Daemon, OpenApiDescribesExactlyTheRoutesTheDaemonServes) {
   // Every route api.cpp dispatches on is documented (keep this list in step with api.cpp) …
   const std::vector<std::string> routes = {"/analyze", "/identify", "/jobs/{id}", "/identifications", "/identifications/{id}",
                                            "/kb/documents", "/kb/documents/{id}", "/kb/chunks/{id}", "/kb/reindex", "/kb/search",
-                                           "/calibrations", "/calibrations/active", "/calibrations/{id}", "/login", "/healthz",
+                                           "/calibrations", "/calibrations/active", "/calibrations/{id}", "/sources", "/sources/{id}",
+                                           "/sources/{id}/identify", "/sources/{id}/background", "/sources/{id}/calibration", "/login", "/healthz",
                                            "/metrics", "/openapi.json", "/ws", "/"};
   for (const auto& r : routes) EXPECT_TRUE(spec.body["paths"].contains(r)) << r << " is served but not in openapi.json";
   // … and every documented operation exists: it is answered by its route, not by "no such route"
