@@ -65,6 +65,7 @@ int run_serve(serve_cli o) {
   if (!o.data_dir.empty()) s.data_dir = o.data_dir;
   if (!o.token_file.empty()) s.token_file = o.token_file;
   if (o.workers > 0) s.workers = o.workers;
+  s.demo = o.demo;
   if (o.llm.llm_given || o.llm.endpoint_given) {
     if (auto c = load_llm_config(o.llm); !c) problems.push_back(c.error());
     s.llm_backend = o.llm.llm;

@@ -14,6 +14,7 @@
 #include "llmaterial/daemon/multipart.hpp"
 #include "llmaterial/dsp/simulator.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
+#include "llmaterial/pipeline/files.hpp"
 #include "llmaterial/rag/sha256.hpp"
 
 namespace llmaterial::daemon::detail {
@@ -22,6 +23,29 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using pipeline::error;
 using pipeline::error_kind;
+
+// `serve --demo`: where its dataset is on this host, so that a page can start a replay of it.
+static json demo_json(const daemon_settings& st) {
+  if (!st.demo) return nullptr;
+  const fs::path dir = st.data_dir / "demo";
+  std::error_code ec;
+  json objects = json::array();
+  std::vector<fs::path> found;
+  for (const auto& d : fs::directory_iterator(dir / "objects", ec))
+    if (fs::is_regular_file(d.path() / "capture.bin", ec)) found.push_back(d.path());
+  std::sort(found.begin(), found.end());
+  for (const auto& d : found) {
+    json geometry = nullptr;
+    if (auto g = pipeline::read_text_file(d / "geometry.json"); g) {
+      auto parsed = json::parse(*g, nullptr, false);
+      if (!parsed.is_discarded()) geometry = parsed;
+    }
+    objects.push_back({{"name", d.filename().string()}, {"capture", (d / "capture.bin").string()}, {"geometry", geometry}});
+  }
+  auto cfg = pipeline::read_text_file(dir / "radar.cfg");
+  return {{"dir", dir.string()}, {"background", (dir / "background.bin").string()}, {"cfg", (dir / "radar.cfg").string()},
+          {"cfg_text", cfg ? json(*cfg) : json(nullptr)}, {"objects", objects}};
+}
 
 unsigned http_status(error_kind kind) noexcept {
   switch (kind) {
@@ -429,6 +453,7 @@ void api::handle(http_in in, reply_fn reply) {
       j["llm"]["reachable"] = any;
       j["jobs_in_flight"] = s.jobs_in_flight.load();
       j["workers"] = s.settings.workers;
+      j["demo"] = demo_json(s.settings);
       reply(json_reply(200, j));
      } catch (const std::exception& e) {
       reply(error_reply({error_kind::internal, e.what(), "/healthz"}));
