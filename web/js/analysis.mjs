@@ -5,7 +5,7 @@ import { setMarkdown, highlightChunkRefs } from './render.mjs';
 import { $, el } from './dom.mjs';
 import { state } from './state.mjs';
 import { refreshHealth } from './health.mjs';
-import { runJob } from './jobs.mjs';
+import { runJob, followJob } from './jobs.mjs';
 import { measurementForm } from './source.mjs';
 import { renderParameters, renderCapture } from './parameters.mjs';
 import { renderMaps, clearMaps } from './maps.mjs';
@@ -147,22 +147,40 @@ export async function startIdentify() {
   await withBusy([$('start'), $('compare')], $('start-error'), async () => {
     const form = measurementForm();
     form.append('options', JSON.stringify(analysisOptions($('rag').checked)));
-    resetReasoning();
-    clearResult();
-    $('result-meta').textContent = 'working…';
-    state.lastStageIdx = 0;
-    let streamed = false;
-    const result = await runJob('/identify', form, (m) => {
-      if (m.type === 'job') renderStage(m, 'identify');
-      else if (m.type === 'parameters') renderParameters(m.parameters, m.uncertainty, m.flags, null, `job ${m.job} (provisional, from the DSP)`);
-      else if (m.type === 'maps') renderMaps(m);
-      else if (m.type === 'llm_token') { streamed = true; onToken(m); }
-    }).catch((err) => {
-      $('result-meta').textContent = '';
-      throw err;
-    });
-    showResult(result, { streamed });
+    await followIdentification(runJob('/identify', form, onIdentifyMessage(true)));
   });
+}
+
+/** "Identify now" on a live source: its recent frames go through the same Step 2 view. */
+export async function identifyLive(sourceId, frames, button, errorEl) {
+  await withBusy([button, $('start'), $('compare')], errorEl, async () => {
+    // the live view keeps drawing the source's parameters and maps; the job shows its stages,
+    // reasoning and result in Step 2
+    await followIdentification(followJob(api('POST', `/sources/${encodeURIComponent(sourceId)}/identify`, { json: { frames } }), onIdentifyMessage(false)));
+  });
+}
+
+let streamedNow = false;
+function onIdentifyMessage(drawMeasurement) {
+  resetReasoning();
+  clearResult();
+  $('result-meta').textContent = 'working…';
+  state.lastStageIdx = 0;
+  streamedNow = false;
+  return (m) => {
+    if (m.type === 'job') renderStage(m, 'identify');
+    else if (m.type === 'parameters' && drawMeasurement) renderParameters(m.parameters, m.uncertainty, m.flags, null, `job ${m.job} (provisional, from the DSP)`);
+    else if (m.type === 'maps' && drawMeasurement) renderMaps(m);
+    else if (m.type === 'llm_token') { streamedNow = true; onToken(m); }
+  };
+}
+
+async function followIdentification(job) {
+  const result = await job.catch((err) => {
+    $('result-meta').textContent = '';
+    throw err;
+  });
+  showResult(result, { streamed: streamedNow });
 }
 
 function analysisOptions(rag) {

@@ -23,6 +23,7 @@ export async function refreshHealth() {
     $('flow-chunks').textContent = h.chunks ?? '—';
     if (llm.backend && llm.backend !== state.backend) setBackend(llm.backend, llm.reachable);
     if (llm.model && !$('model').value) $('model').placeholder = `${llm.model} (the daemon's)`;
+    window.dispatchEvent(new CustomEvent('llmaterial:health', { detail: h }));
   } catch (err) {
     $('hz-error').textContent = `Cannot read the daemon's status: ${err.message}`;
     $('hz-error').hidden = false;

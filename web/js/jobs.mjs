@@ -7,8 +7,13 @@ import { state } from './state.mjs';
  * onMessage; the promise resolves with the result body or rejects with the job's error.
  * When the WebSocket is down, GET /jobs/{id} is polled instead.
  */
-export async function runJob(path, form, onMessage) {
-  const accepted = await api('POST', `${path}?async=true`, { form });
+export function runJob(path, form, onMessage) {
+  return followJob(api('POST', `${path}?async=true`, { form }), onMessage);
+}
+
+/** Follows the job that `started` (a promise of the 202 body {job}) accepted, as runJob does. */
+export async function followJob(started, onMessage) {
+  const accepted = await started;
   const id = accepted.job;
   return new Promise((resolve, reject) => {
     let settled = false;

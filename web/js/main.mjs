@@ -10,6 +10,7 @@ import { buildParamTiles, renderFlags } from './parameters.mjs';
 import { renderMaps, clearMaps, setupMapReadout } from './maps.mjs';
 import { refreshCalibrations, showCalibrationDetails, activateCalibration, calibrate } from './calibration.mjs';
 import { refreshDocs, onKbProgress, setupDropzone, search } from './knowledge.mjs';
+import { setupLive, onLiveMessage, refreshSources } from './live.mjs';
 import { resetReasoning, clearResult, startIdentify, measureOnly, compareRag, refreshHistory, scheduleHistoryRefresh } from './analysis.mjs';
 
 function onWsState(s, info) {
@@ -29,7 +30,10 @@ function onWsState(s, info) {
 function onWsMessage(m) {
   if (m.type === 'kb_progress') return onKbProgress(m);
   if (m.type === 'result') scheduleHistoryRefresh();
-  if (!m.job) return;
+  if (!m.job) {
+    if (m.source) onLiveMessage(m);
+    return;
+  }
   const job = state.jobs.get(m.job);
   if (job) {
     job.onMessage(m);
@@ -70,7 +74,7 @@ function setupLogin() {
 }
 
 function refreshAll() {
-  return Promise.all([refreshHealth(), refreshDocs(), refreshCalibrations(), refreshHistory()]);
+  return Promise.all([refreshHealth(), refreshDocs(), refreshCalibrations(), refreshHistory(), refreshSources()]);
 }
 
 function init() {
@@ -106,6 +110,7 @@ function init() {
   setupDropzone();
   setupLogin();
   setupMapReadout();
+  setupLive();
   $('search-form').addEventListener('submit', search);
   $('cal-select').addEventListener('change', showCalibrationDetails);
   $('cal-activate').addEventListener('click', activateCalibration);

@@ -9,7 +9,8 @@ export function buildParamTiles() {
     el('div', { class: 'ci', text: '68 %: —' }))));
 }
 
-export function renderParameters(parameters, uncertainty, flags, notes, origin) {
+/** Fills the eight tiles; `flash: false` (a live source, many times a second) skips the highlight. */
+export function renderParameters(parameters, uncertainty, flags, notes, origin, { flash = true } = {}) {
   for (const p of PARAMS) {
     const tile = $(`param-${p.key}`);
     const v = parameters ? parameters[p.key] : null;
@@ -19,6 +20,7 @@ export function renderParameters(parameters, uncertainty, flags, notes, origin) 
     tile.querySelector('.num').textContent = has ? fmtNumber(v, p) : '—';
     tile.querySelector('.ci').textContent = has ? fmtInterval(uncertainty && uncertainty[p.key], p) : (flags && flags.calibrated === false && ['rcs_m2', 'reflection_coefficient'].includes(p.key) ? 'needs a calibration' : 'not available');
     tile.title = `${p.name}${p.unit ? ` (${p.unit})` : ''}: ${has ? String(v) : 'null'}`;
+    if (!flash) continue;
     tile.classList.remove('fresh');
     void tile.offsetWidth;
     tile.classList.add('fresh');
