@@ -160,6 +160,7 @@ struct dca1000_emulator::impl {
     std::vector<std::vector<std::byte>> batch;
     clock_type::time_point t0{};
     bool streaming = false;
+    std::uint64_t frames_reported = 0;
     auto make = [&](std::size_t n) {
       std::vector<std::byte> d(dca1000::data_header_bytes + n);
       dca1000::encode_data_header({seq, offset}, std::span<std::byte, dca1000::data_header_bytes>(d.data(), dca1000::data_header_bytes));
@@ -202,6 +203,7 @@ struct dca1000_emulator::impl {
       if (restart.exchange(false)) {
         seq = 1;
         offset = 0;
+        frames_reported = 0;
         held.clear();
         streaming = false;
       }
@@ -239,6 +241,12 @@ struct dca1000_emulator::impl {
         stats.frames = offset / unit;
       }
       send_batch(batch);
+      if (o.on_frame_sent) {
+        // Frames whose last byte has gone out (what is still held back for reordering has not).
+        const std::uint64_t done = (offset - (held.empty() ? 0 : held.size() - dca1000::data_header_bytes)) / unit;
+        const auto now = clock_type::now();
+        while (frames_reported < done) o.on_frame_sent(frames_reported++, now);
+      }
       if (sent_now < 256) {
         // Wait for the next frame (or for the rate to allow the next batch).
         std::unique_lock lk(mu);

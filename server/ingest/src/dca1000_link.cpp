@@ -238,8 +238,8 @@ pipeline::result<dca1000_receiver> dca1000_receiver::open(const dca1000_address&
   p->dca = dca->sin_addr;
   // The buffer: SO_RCVBUFFORCE passes net.core.rmem_max when we may (root); else SO_RCVBUF,
   // which the kernel caps. Linux reports twice the value set (its bookkeeping overhead).
-  const int want = std::max(0, options.receive_buffer_bytes);
-  if (::setsockopt(sock->fd, SOL_SOCKET, SO_RCVBUFFORCE, &want, sizeof want) != 0)
+  const int want = std::max(0, options.receive_buffer_bytes);  // 0: leave the kernel's default
+  if (want > 0 && ::setsockopt(sock->fd, SOL_SOCKET, SO_RCVBUFFORCE, &want, sizeof want) != 0)
     ::setsockopt(sock->fd, SOL_SOCKET, SO_RCVBUF, &want, sizeof want);
   socklen_t len = sizeof p->granted;
   ::getsockopt(sock->fd, SOL_SOCKET, SO_RCVBUF, &p->granted, &len);

@@ -10,6 +10,7 @@
 /// Two threads (control, stream), started by start() and joined by stop() or the destructor.
 /// The fault setters are thread-safe.
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -37,6 +38,9 @@ struct dca1000_emulator_options {
   double duplicate = 0;              ///< probability that a datagram is sent twice
   std::uint32_t seed = 1;
   std::uint16_t fpga_version = (9u << 7) | 2u;  ///< "2.9"
+  /// Called on the stream thread when the datagram holding frame k's last byte has been sent
+  /// (k counts from RECORD_START): benchmarks measure frame-to-parameters latency from it.
+  std::function<void(std::uint64_t frame, std::chrono::steady_clock::time_point sent)> on_frame_sent;
 };
 
 struct dca1000_emulator_stats {

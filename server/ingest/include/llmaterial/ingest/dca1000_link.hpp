@@ -69,7 +69,7 @@ struct receiver_options {
   /// SO_RCVBUF asked for. The DCA1000's line rate (≈ 706 Mbit/s at a 5 µs packet delay, 88 MB/s)
   /// fills 32 MiB in ≈ 0.4 s, which covers a worker's longest pause; the kernel caps it at
   /// net.core.rmem_max unless the process may use SO_RCVBUFFORCE (root, CAP_NET_ADMIN).
-  int receive_buffer_bytes = 32 << 20;
+  int receive_buffer_bytes = 32 << 20;  ///< 0 = leave the kernel's default (net.core.rmem_default)
   std::size_t batch = 64;  ///< datagrams per recvmmsg
 };
 
