@@ -5,11 +5,14 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
+#include <sys/wait.h>
+
 #include <atomic>
 #include <cmath>
 
 #include "daemon_fixture.hpp"
 #include "llmaterial/ingest/dca1000_emulator.hpp"
+#include "llmaterial/ingest/live_source.hpp"
 #include "llmaterial/ingest/radar_emulator.hpp"
 #include "llmaterial/pipeline/analyze.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
@@ -358,6 +361,111 @@ TEST_F(LiveSources, BadRequestsAreRefusedWithTheFieldAndNothingStarts) {
   EXPECT_NE(st.value("error", "").find("no answer from the DCA1000 at 127.0.0.9"), std::string::npos) << st.dump();
   EXPECT_EQ(call("POST", "/sources/" + r.body["id"].get<std::string>() + "/frobnicate", "{}").status, 404);
   EXPECT_EQ(call("DELETE", "/sources/" + r.body["id"].get<std::string>()).status, 200);
+}
+
+}  // namespace
+
+namespace {
+
+using namespace llmaterial_test;
+using namespace std::chrono_literals;
+
+// Runs the CLI, returns (exit code, stdout).
+std::pair<int, std::string> run_cli(const std::string& args) {
+  const std::string cmd = std::string(LLMATERIAL_CLI) + " " + args + " 2>/dev/null";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int status = p ? pclose(p) : -1;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+TEST(LiveCli, RecordWritesTheStreamWithALossReport) {
+  temp_dir tmp;
+  auto cfg = pipeline::parse_config(demo_cfg(), "radar.cfg");
+  auto bytes = pipeline::capture_stream_bytes(*pipeline::read_capture(demo_capture_path("metal_box")));
+  ASSERT_TRUE(cfg && bytes);
+  const std::size_t fb = cfg->derived.bytes_per_frame;
+  std::ofstream(tmp.path / "radar.cfg") << demo_cfg();
+  for (double loss : {0.0, 0.01}) {
+    ingest::dca1000_address addr{"127.0.0.2", "127.0.0.1", free_udp_port(), free_udp_port()};
+    ingest::dca1000_emulator_options eo;
+    eo.address = addr;
+    eo.stream = *bytes;
+    eo.frame_bytes = fb;
+    eo.frame_period_s = 0.02;
+    eo.loss = loss;
+    eo.seed = 3;
+    auto emu = ingest::dca1000_emulator::start(eo);
+    ASSERT_TRUE(emu);
+    const fs::path out = tmp.path / ("rec" + std::to_string(loss) + ".bin");
+    auto [code, text] = run_cli("record --cfg " + (tmp.path / "radar.cfg").string() + " --out " + out.string() +
+                                " --dca-ip 127.0.0.2 --host-ip 127.0.0.1 --config-port " + std::to_string(addr.config_port) +
+                                " --data-port " + std::to_string(addr.data_port) + " --frames 5 --stop-grace-ms 200 --json");
+    ASSERT_EQ(code, 0) << text;
+    const json report = json::parse(text);
+    EXPECT_EQ(report["frames"], 5);
+    EXPECT_EQ(fs::file_size(out), 5 * fb);
+    EXPECT_FALSE(fs::exists(out.string() + ".part"));
+    const std::string got = read_file(out);
+    if (loss == 0) {
+      EXPECT_EQ(report["lost_packets"], 0);
+      // The emulator loops its 8-frame capture from frame 0: the file is its first 5 frames.
+      EXPECT_TRUE(std::equal(got.begin(), got.end(), reinterpret_cast<const char*>(bytes->data())));
+    } else {
+      EXPECT_GT(report["lost_packets"].get<int>(), 0);
+      EXPECT_GT(report["frames_with_loss"].get<int>(), 0);
+    }
+  }
+  // No DCA1000 there: exit code 4 (the device), one line, no file.
+  auto [code, text] = run_cli("record --cfg " + (tmp.path / "radar.cfg").string() + " --out " + (tmp.path / "none.bin").string() +
+                              " --dca-ip 127.0.0.9 --host-ip 127.0.0.1 --config-port " + std::to_string(free_udp_port()) +
+                              " --data-port " + std::to_string(free_udp_port()) + " --frames 2");
+  EXPECT_EQ(code, 4);
+  EXPECT_FALSE(fs::exists(tmp.path / "none.bin"));
+  EXPECT_FALSE(fs::exists(tmp.path / "none.bin.part"));
+}
+
+TEST(LiveCli, EmulateStreamsACaptureThatASourceReceivesByteForByte) {
+  temp_dir tmp;
+  auto cfg = pipeline::parse_config(demo_cfg(), "radar.cfg");
+  auto bytes = pipeline::capture_stream_bytes(*pipeline::read_capture(demo_capture_path("glass_cup")));
+  ASSERT_TRUE(cfg && bytes);
+  const std::size_t fb = cfg->derived.bytes_per_frame;
+  std::ofstream(tmp.path / "radar.cfg") << demo_cfg();
+  ingest::dca1000_address addr{"127.0.0.2", "127.0.0.1", free_udp_port(), free_udp_port()};
+  std::thread emulator([&] {
+    run_cli("emulate --capture " + demo_capture_path("glass_cup").string() + " --cfg " + (tmp.path / "radar.cfg").string() +
+            " --config-port " + std::to_string(addr.config_port) + " --data-port " + std::to_string(addr.data_port) +
+            " --fps 50 --seconds 4");
+  });
+  std::this_thread::sleep_for(500ms);  // the emulator binds its port (a source retries 3 × 1 s anyway)
+  std::mutex mu;
+  std::vector<std::vector<std::byte>> frames;
+  ingest::dca1000_source_options so;
+  so.address = addr;
+  so.frame_bytes = fb;
+  so.stop_grace = 200ms;
+  auto src = ingest::start_dca1000_source(so, [&](const ingest::source_frame& f) {
+    std::lock_guard lk(mu);
+    if (frames.size() < 12) frames.emplace_back(f.bytes.begin(), f.bytes.end());
+  });
+  for (int i = 0; i < 300; ++i) {
+    {
+      std::lock_guard lk(mu);
+      if (frames.size() >= 12) break;
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  src->stop();
+  src->join();
+  emulator.join();
+  std::lock_guard lk(mu);
+  ASSERT_EQ(frames.size(), 12u) << src->status().error;
+  const std::size_t n = bytes->size() / fb;
+  for (std::size_t f = 0; f < frames.size(); ++f)
+    EXPECT_TRUE(std::equal(frames[f].begin(), frames[f].end(), bytes->begin() + static_cast<std::ptrdiff_t>((f % n) * fb))) << f;
 }
 
 }  // namespace
