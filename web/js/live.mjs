@@ -305,9 +305,9 @@ async function stopSource() {
   await withBusy($('live-stop'), $('live-stop-error'), async () => {
     const s = await api('DELETE', `/sources/${encodeURIComponent(id)}`);
     live.sources.set(id, { ...(live.sources.get(id) || {}), ...s });
-    renderStatus();
     renderList();
   });
+  renderStatus();   // after withBusy, which re-enables its button
 }
 
 function framesOf(id) {
@@ -325,6 +325,7 @@ async function recordBackground() {
     const r = await api('POST', `/sources/${encodeURIComponent(id)}/background`, { json: { frames } }).catch((e) => { $('live-action-msg').textContent = ''; throw e; });
     $('live-action-msg').textContent = `Background recorded: ${r.background} (${r.frames} frames); subtracted from now on.`;
   });
+  renderStatus();
 }
 
 async function calibrateLive() {
@@ -340,6 +341,7 @@ async function calibrateLive() {
     $('live-action-msg').textContent = `Calibration #${c.id} "${c.name}" made active (K = ${Number(c.calibration?.k_m2).toExponential(3)} m²).`;
     await Promise.all([refreshCalibrations(), refreshHealth()]);
   });
+  renderStatus();
 }
 
 async function identifyNow() {
@@ -348,6 +350,7 @@ async function identifyNow() {
   try { frames = framesOf('live-identify-frames'); } catch (e) { $('live-action-error').textContent = e.message; return; }
   $('live-action-msg').textContent = 'identifying: follow it in Step 2 on the right';
   await identifyLive(live.selected, frames, $('live-identify'), $('live-action-error'));
+  renderStatus();
 }
 
 export function setupLive() {
