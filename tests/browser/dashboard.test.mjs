@@ -13,7 +13,8 @@ import {
 const require = createRequire(import.meta.url);
 const AXE = join(require.resolve('axe-core'), '..', 'axe.min.js');
 const DOCS_SHOTS = process.env.LLMATERIAL_DOCS_SCREENSHOTS || '';   // also copy these here (docs/screenshots)
-const DOCS_NAMES = ['dashboard-full-1366x768', 'dashboard-full-1920x1080', 'panel-measurement-1366x768', 'panel-knowledge-analysis-1366x768'];
+const DOCS_NAMES = ['dashboard-full-1366x768', 'dashboard-full-1920x1080', 'panel-measurement-1366x768', 'panel-knowledge-analysis-1366x768',
+  'dashboard-live-1366x768', 'panel-live-1366x768'];
 const PARAM_KEYS = ['range_m', 'velocity_mps', 'angle_deg', 'snr_db', 'rcs_m2', 'reflection_coefficient',
   'fresnel_coefficient', 'relative_permittivity'];
 const GEOMETRY = '{"shape": "cylinder", "radius_m": 0.04, "height_m": 0.1, "hollow": true}';
@@ -90,6 +91,12 @@ async function assertResultShown(page, result) {
     if (v === null) assert.equal(dv, '', `${key} is null`);
     else assert.equal(Number(dv), v, `param-${key} data-value ${dv} equals the JSON ${v}`);
   }
+}
+
+/** Stops every source still running in the daemon, so that a failed test leaves none behind. */
+async function stopSources() {
+  const { sources } = await getJson(`${daemon.url}/sources`);
+  await Promise.all(sources.map((x) => fetch(`${daemon.url}/sources/${x.id}`, { method: 'DELETE' })));
 }
 
 function assertClean(watch) {
@@ -465,6 +472,111 @@ describe('dashboard', () => {
     }
   });
 
+  it('a replay source updates the parameters live', async () => {
+    const { page, watch, frames, close } = await openPage();
+    try {
+      await page.check('[data-testid="source-kind-live"]');
+      assert.equal(await page.isVisible('#source-form'), false, 'the upload form gives way to the live view');
+      // the demo objects come from /healthz (demo), their paths on the daemon's host
+      await page.waitForFunction(() => document.getElementById('live-demo-object').options.length >= 7);
+      await page.selectOption('#live-demo-object', 'glass_cup');
+      assert.equal(await page.inputValue('[data-testid="live-capture"]'), join(daemon.demo, 'objects', 'glass_cup', 'capture.bin'));
+      assert.equal(await page.inputValue('#live-background'), join(daemon.demo, 'background.bin'));
+      await page.fill('[data-testid="live-speed"]', '4');
+      assert.equal(await page.isChecked('[data-testid="live-loop"]'), true, 'looping by default');
+      const posted = page.waitForResponse((r) => new URL(r.url()).pathname === '/sources' && r.request().method() === 'POST');
+      await page.click('[data-testid="live-start"]');
+      const res = await posted;
+      assert.equal(res.status(), 201);
+      const { id } = await res.json();
+      const spec = (await getJson(`${daemon.url}/sources/${id}`)).spec;
+      assert.deepEqual([spec.type, spec.speed, spec.loop], ['replay', 4, true]);
+      assert.equal(spec.background, join(daemon.demo, 'background.bin'));
+      assert.equal(spec.geometry.shape, 'cylinder', 'the demo object\'s geometry goes along');
+      await page.waitForSelector('[data-testid="live-state"][data-state="streaming"]', { timeout: 20000 });
+
+      // what is shown: the frame number and the eight values of one parameters message, together
+      const shown = () => page.evaluate((keys) => ({
+        frame: Number(document.querySelector('[data-testid="live-frame"]').dataset.frame || NaN),
+        values: Object.fromEntries(keys.map((k) => [k, document.querySelector(`[data-testid="param-${k}"]`).dataset.value])),
+      }), PARAM_KEYS);
+      await page.waitForFunction(() => document.querySelector('[data-testid="live-frame"]').dataset.frame !== '', null, { timeout: 20000 });
+      const first = await shown();
+      await page.waitForFunction((f) => Number(document.querySelector('[data-testid="live-frame"]').dataset.frame) >= f + 8, first.frame, { timeout: 20000 });
+      await page.waitForFunction(({ keys, values }) => keys.some((k) => document.querySelector(`[data-testid="param-${k}"]`).dataset.value !== values[k]),
+        { keys: PARAM_KEYS, values: first.values }, { timeout: 20000 });
+      const later = await shown();
+      assert.ok(later.frame > first.frame, `the frame number moves on (${first.frame} → ${later.frame})`);
+      // the tiles carry exactly the numbers of that frame's parameters message
+      const msg = frames.find((f) => f.type === 'parameters' && f.source === id && f.frame === later.frame);
+      assert.ok(msg, `a parameters message for frame ${later.frame} came on /ws`);
+      for (const k of PARAM_KEYS) assert.equal(later.values[k], msg.parameters[k] === null ? '' : String(msg.parameters[k]), `param-${k} of frame ${later.frame}`);
+      assert.match(await page.textContent('#params-origin'), new RegExp(`live ${id} · frame \\d+`));
+
+      // the counters follow source_status: frames increasing, no loss
+      const counter = (k) => page.getAttribute(`[data-testid="counter-${k}"]`, 'data-value').then(Number);
+      await page.waitForFunction(() => Number(document.querySelector('[data-testid="counter-frames"]').dataset.value) > 0, null, { timeout: 10000 });
+      const framesBefore = await counter('frames');
+      await page.waitForFunction((n) => Number(document.querySelector('[data-testid="counter-frames"]').dataset.value) > n, framesBefore, { timeout: 10000 });
+      for (const k of ['lost_packets', 'frames_with_loss', 'out_of_order', 'duplicates']) assert.equal(await counter(k), 0, `${k} is 0`);
+      assert.ok(await counter('fps') > 0, 'fps shown');
+      assert.equal(await page.getAttribute('[data-testid="live-strip"]', 'data-lossy'), '0', 'no frame marked with loss');
+      assert.ok(await page.locator('[data-testid="live-strip"] span').count() > 8, 'the recent frames are drawn');
+      assert.equal(await page.isVisible('[data-testid="live-loss"]'), false);
+      // the maps and the range profile come from the source's maps messages
+      await page.waitForFunction(() => /target at \d\.\d{3} m/.test(document.getElementById('rd-map').getAttribute('aria-label')), null, { timeout: 10000 });
+      assert.ok(await page.locator('#range-profile canvas').count() > 0, 'the range profile is plotted');
+      await liveScreenshots(page);
+      // the live view passes axe too (no serious or critical violation)
+      await page.addScriptTag({ path: AXE });
+      const axe = await page.evaluate(() => window.axe.run(document, { resultTypes: ['violations'] }));
+      assert.deepEqual(axe.violations.filter((v) => v.impact === 'serious' || v.impact === 'critical')
+        .map((v) => `${v.id}: ${v.help} — ${v.nodes.slice(0, 3).map((n) => n.target.join(' ')).join(', ')}`), [], 'axe on the live view');
+
+      // stop it from the page
+      await page.click('[data-testid="live-stop"]');
+      await page.waitForSelector('[data-testid="live-state"][data-state="stopped"]', { timeout: 15000 });
+      assert.equal(await page.isDisabled('[data-testid="live-stop"]'), true, 'nothing left to stop');
+      assert.ok(!(await getJson(`${daemon.url}/sources`)).sources.some((x) => x.id === id), 'the daemon no longer runs it');
+      assert.ok(frames.some((f) => f.type === 'source_status' && f.source === id && f.state === 'stopped'), 'the final source_status came');
+      assertClean(watch);
+    } finally {
+      await close();
+      await stopSources();
+    }
+  });
+
+  it('a replay of a capture that does not exist shows the daemon\'s error, and the page carries on', async () => {
+    const { page, watch, close } = await openPage();
+    watch.allow(/HTTP 404: POST .*\/sources$/);
+    watch.allow(/Failed to load resource: the server responded with a status of 404 /);
+    try {
+      const before = (await getJson(`${daemon.url}/sources`)).sources.length;
+      await page.check('[data-testid="source-kind-live"]');
+      await page.waitForFunction(() => document.getElementById('live-demo-object').options.length >= 7);
+      const missing = join(tmp.path, 'no-such-folder', 'capture.bin');
+      await page.fill('[data-testid="live-capture"]', missing);
+      await page.click('[data-testid="live-start"]');
+      await page.waitForFunction(() => document.querySelector('[data-testid="live-error"]').textContent.length > 0, null, { timeout: 15000 });
+      const text = await page.textContent('[data-testid="live-error"]');
+      assert.ok(text.includes(missing) && /no such capture/.test(text), `the daemon's message in words: ${text}`);
+      assert.equal(await page.isEnabled('[data-testid="live-start"]'), true, 'busy state ends');
+      assert.equal((await getJson(`${daemon.url}/sources`)).sources.length, before, 'no source was made');
+      assert.equal(await page.getAttribute('[data-testid="live-state"]', 'data-state'), 'none');
+      // nothing broke: back to Upload, the form is there and a measurement runs
+      await page.check('[data-testid="source-kind-upload"]');
+      assert.equal(await page.isVisible('#source-form'), true);
+      await chooseCapture(page, 'glass_cup');
+      const accepted = page.waitForResponse((r) => r.url().includes('/analyze?async=true'));
+      await page.click('#measure-only');
+      const { job } = await (await accepted).json();
+      await page.waitForFunction((j) => document.getElementById('params-origin').textContent.startsWith(`job ${j} ·`), job, { timeout: 60000 });
+      assertClean(watch);
+    } finally {
+      await close();
+    }
+  });
+
   it('reconnects its WebSocket by itself after the daemon restarts on the same port', async () => {
     const { page, watch, close } = await openPage();
     // while the daemon is away the browser reports the refused WebSocket attempts; nothing else may fail
@@ -487,6 +599,21 @@ describe('dashboard', () => {
     }
   });
 });
+
+/** The live view at 1366×768: the whole page and the left panel. */
+async function liveScreenshots(page) {
+  await page.evaluate(() => { document.activeElement?.blur(); window.scrollTo(0, 0); });
+  for (const [name, fn] of [['dashboard-live-1366x768', (path) => page.screenshot({ path, fullPage: true })],
+    ['panel-live-1366x768', (path) => page.locator('main > .panel').nth(0).screenshot({ path })]]) {
+    const file = join(ARTIFACTS, `${name}.png`);
+    await fn(file);
+    assert.ok(readFileSync(file).length > 10000, `${file} written`);
+    if (DOCS_SHOTS && DOCS_NAMES.includes(name)) {
+      mkdirSync(DOCS_SHOTS, { recursive: true });
+      copyFileSync(file, join(DOCS_SHOTS, `${name}.png`));
+    }
+  }
+}
 
 async function screenshots(page, size) {
   // unfold the model's thinking so that the pictures show it
