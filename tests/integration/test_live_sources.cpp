@@ -9,6 +9,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <set>
 
 #include "daemon_fixture.hpp"
 #include "llmaterial/ingest/dca1000_emulator.hpp"
@@ -318,6 +319,40 @@ TEST_F(LiveSources, IdentifyNowAndRecordedBackgroundAndCalibrationFromALiveSourc
   auto hist = call("GET", "/identifications/" + std::to_string(result["id"].get<long long>()));
   EXPECT_EQ(hist.status, 200);
   call("DELETE", "/sources/" + id);
+}
+
+TEST_F(LiveSources, AFolderReplaysEveryCaptureInOrderAndIdentifyEveryNFramesRunsByItself) {
+  // A folder of two captures (and a _Raw_1 continuation, which is not a capture of its own).
+  temp_dir folder;
+  const std::string a = demo().capture("ceramic_cup"), b = demo().capture("metal_box");
+  std::ofstream(folder.path / "a_Raw_0.bin", std::ios::binary) << a.substr(0, a.size() / 2);
+  std::ofstream(folder.path / "a_Raw_1.bin", std::ios::binary) << a.substr(a.size() / 2);
+  std::ofstream(folder.path / "b.bin", std::ios::binary) << b;
+  const std::size_t fb = pipeline::parse_config(demo_cfg(), "radar.cfg")->derived.bytes_per_frame;
+  const std::size_t frames = a.size() / fb + b.size() / fb;
+  ws_reader reader(srv->port(), R"({"type": "subscribe", "topics": ["parameters", "result", "source_status"]})");
+  json body = {{"type", "replay"}, {"capture", folder.path.string()}, {"cfg", demo_cfg()}, {"speed", 5.0},
+               {"identify_every", 4}, {"identify_frames", 4}};
+  auto r = call("POST", "/sources", body.dump());
+  ASSERT_EQ(r.status, 201) << r.raw;
+  const std::string id = r.body["id"];
+  std::set<std::uint64_t> seen;
+  int results = 0;
+  bool stopped = false;
+  read_until(reader, [&](const json& m) {
+    if (m.value("source", "") != id) return false;
+    // Per-frame messages carry "frame"; an identify job's own parameters carry "job" instead.
+    if (m["type"] == "parameters" && m.contains("frame")) seen.insert(m["frame"].get<std::uint64_t>());
+    if (m["type"] == "result") {
+      ++results;
+      EXPECT_EQ(m["kind"], "identify");
+    }
+    if (m["type"] == "source_status" && m["state"] == "stopped") stopped = true;
+    return stopped && results >= 1;
+  });
+  EXPECT_TRUE(stopped);
+  EXPECT_EQ(seen.size(), frames);
+  EXPECT_GE(results, 1);  // nobody asked: identify_every did
 }
 
 TEST_F(LiveSources, BadRequestsAreRefusedWithTheFieldAndNothingStarts) {
