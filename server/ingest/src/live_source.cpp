@@ -241,7 +241,7 @@ class replay_source final : public source_base {
     const auto step = std::chrono::duration_cast<clock_type::duration>(std::chrono::duration<double>(std::max(0.0, period)));
     std::uint64_t number = 0;
     auto due = clock_type::now();
-    bool first = true;
+    bool first = true, first_pass = true;
     do {
       for (const auto& file : files_) {
         // Frame by frame from the file (one frame in memory), as analyze reads captures.
@@ -251,7 +251,8 @@ class replay_source final : public source_base {
         if (!opened) return set_state(source_state::error, opened.error().text());
         auto& src = *opened->frames;
         const std::size_t frames = src.frames();
-        for (const auto& w : opened->report.warnings) warn(file.string() + ": " + w);
+        if (first_pass)  // a looping replay says it once, not every loop
+          for (const auto& w : opened->report.warnings) warn(file.string() + ": " + w);
         if (first) {
           set_state(source_state::streaming);
           first = false;
@@ -273,6 +274,7 @@ class replay_source final : public source_base {
         }
       }
       with_status([](source_status& st) { ++st.replayed_loops; });
+      first_pass = false;
     } while (o_.loop && !stopping());
     finish();
   }
