@@ -303,3 +303,32 @@ TEST(Streaming, CalibrateFromFilesEqualsFromMemory) {
   b.erase("created_utc");
   EXPECT_EQ(a, b);
 }
+
+TEST(Streaming, AllZeroCaptureIsRefusedNotMeasuredEvenWithABackground) {
+  const auto& d = sphere_dataset();
+  const std::size_t bpf = d.cfg.derived.bytes_per_frame;
+  const auto background = slurp(d.dir / "background.bin");
+  capture_data zeros = in_memory(std::vector<std::byte>(4 * bpf, std::byte{0}), "zeros.bin");
+  capture_data bg = in_memory(background, "background.bin");
+  for (const bool with_background : {true, false}) {
+    analyze_options o;
+    o.background = with_background ? &bg : nullptr;
+    auto a = analyze(d.cfg, zeros, o);
+    ASSERT_FALSE(a) << "an all-zero capture was measured (with_background " << with_background << ")";
+    if (with_background) {
+      // Before the gate this gave a metal-like σ (the negated clutter): now a clear refusal.
+      EXPECT_EQ(a.error().kind, error_kind::invalid_capture);
+      EXPECT_NE(a.error().message.find("every sample of its 4 frames is 0"), std::string::npos) << a.error().text();
+    } else {
+      EXPECT_TRUE(a.error().kind == error_kind::invalid_capture || a.error().kind == error_kind::no_target) << a.error().text();
+    }
+  }
+  // The same for a reference capture of zeros.
+  capture_data scene = in_memory(slurp(d.dir / "capture.bin"), "capture.bin");
+  analyze_options o;
+  o.background = &bg;
+  o.reference = &zeros;
+  auto a = analyze(d.cfg, scene, o);
+  ASSERT_FALSE(a);
+  EXPECT_NE(a.error().message.find("reference"), std::string::npos) << a.error().text();
+}

@@ -34,6 +34,15 @@ result<measured_stream> measure_source(dsp::frame_processor& processor, capture_
                                        const std::string& name) {
   auto tm = dsp::measure_target(processor, *source.frames, source.report.layout, req.window, req.processing.measure, hint);
   if (!tm) return tl::unexpected(from_dsp(tm.error(), name));
+  // Plausibility gate (issue 11): a stream of zeros is a card that recorded nothing, not a
+  // measurement — with a background subtracted it would show the background's clutter, negated,
+  // as a strong "target". Refused, never identified.
+  if (tm->peak_adc_amplitude == 0.0f) {
+    return fail(error_kind::invalid_capture,
+                "every sample of its " + std::to_string(source.frames->frames()) +
+                    " frames is 0: the capture card recorded no radar data (is the LVDS cable seated, was the radar started?); nothing to measure",
+                name);
+  }
   measured_stream m;
   m.report = source.report;
   m.report.clipped_samples = tm->clipped_components;
