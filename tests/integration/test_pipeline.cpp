@@ -376,3 +376,22 @@ TEST(GeometryHint, ContainerKeysRoundTripIntoTheAnalysis) {
   ASSERT_TRUE(plain);
   EXPECT_EQ(geometry_to_json(*plain), nlohmann::json::parse(R"({"shape": "sphere", "radius_m": 0.0315})"));
 }
+
+TEST(CalibrationFile, ImpossibleOrWrongTypedFieldsAreRefusedNamingTheField) {
+  const nlohmann::json good = {{"kind", "llmaterial.calibration"}, {"version", 1}, {"k_m2", 1.3e8}, {"k_rel_uncertainty", 0.005},
+                               {"sphere_diameter_m", 0.063}, {"range_m", 1.0}, {"fingerprint", "45bd428897e9e348"},
+                               {"processing", "range=hann"}, {"frames", 8}, {"snr_db", 56.0}, {"source", "sphere.bin"}};
+  ASSERT_TRUE(llmaterial::pipeline::calibration_from_json(good, "cal.json"));
+  const std::vector<std::pair<std::string, nlohmann::json>> bad = {
+      {"k_m2", 1e308}, {"k_m2", -1.0}, {"k_rel_uncertainty", -0.1}, {"k_rel_uncertainty", 3.0}, {"sphere_diameter_m", -0.063},
+      {"sphere_diameter_m", 0.0}, {"range_m", -1.0}, {"frames", "eight"}, {"frames", 2.5}, {"snr_db", "high"}, {"source", 5},
+      {"angle_deg", nlohmann::json::array()}};
+  for (const auto& [key, value] : bad) {
+    nlohmann::json j = good;
+    j[key] = value;
+    auto c = llmaterial::pipeline::calibration_from_json(j, "cal.json");
+    ASSERT_FALSE(c) << key << " = " << value.dump() << " was accepted";
+    EXPECT_NE(c.error().find("calibration." + key), std::string::npos) << c.error();
+    EXPECT_NE(c.error().find("cal.json"), std::string::npos) << c.error();
+  }
+}

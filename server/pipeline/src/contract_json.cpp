@@ -211,19 +211,41 @@ tl::expected<dsp::calibration, std::string> calibration_from_json(const json& j,
     if (!v) return tl::unexpected(source + ": " + v.error());
     *dst = *v;
   }
-  if (!(c.k_m2 > 0.0) || !std::isfinite(c.k_m2)) return tl::unexpected(source + ": calibration.k_m2 must be positive");
+  // Physically possible values only (issue 11 #8). K = P·R⁴/σ in processed units: the largest
+  // power the ADC can produce (full scale on every sample, channel and loop) at 100 m from a 1 mm
+  // sphere stays below 1e30, so a larger K cannot come from a measurement.
+  if (!(c.k_m2 > 0.0) || !std::isfinite(c.k_m2) || c.k_m2 > 1e30)
+    return tl::unexpected(source + ": calibration.k_m2 must be a positive number no larger than 1e30 (got " + j["k_m2"].dump() + ")");
+  if (!(c.k_rel_uncertainty >= 0.0 && c.k_rel_uncertainty < 1.0))
+    return tl::unexpected(source + ": calibration.k_rel_uncertainty must be in [0, 1) (got " + j["k_rel_uncertainty"].dump() + ")");
+  if (!(c.sphere_diameter_m > 0.0 && c.sphere_diameter_m <= 2.0))
+    return tl::unexpected(source + ": calibration.sphere_diameter_m must be in (0, 2] metres (got " + j["sphere_diameter_m"].dump() + ")");
+  if (!(c.range_m > 0.0 && c.range_m <= 100.0))
+    return tl::unexpected(source + ": calibration.range_m must be in (0, 100] metres (got " + j["range_m"].dump() + ")");
   for (auto [key, dst] : {std::pair{"fingerprint", &c.fingerprint}, std::pair{"processing", &c.processing}}) {
     if (!j.contains(key) || !j[key].is_string()) return tl::unexpected(source + ": calibration." + key + " is missing");
     *dst = j[key].get<std::string>();
   }
-  c.sigma_cal_m2 = j.value("sigma_cal_m2", 0.0);
-  c.sigma_cal_effective_m2 = j.value("sigma_cal_effective_m2", 0.0);
-  c.angle_deg = j.value("angle_deg", 0.0);
-  c.snr_db = j.value("snr_db", 0.0);
-  c.frames = j.value("frames", 0);
-  c.fingerprint_text = j.value("fingerprint_text", "");
-  c.source = j.value("source", "");
-  c.created_utc = j.value("created_utc", "");
+  // Optional fields: absent is fine, the wrong type is a message naming the field (not an
+  // internal JSON exception).
+  for (auto [key, dst] : {std::pair{"sigma_cal_m2", &c.sigma_cal_m2}, std::pair{"sigma_cal_effective_m2", &c.sigma_cal_effective_m2},
+                          std::pair{"angle_deg", &c.angle_deg}, std::pair{"snr_db", &c.snr_db}}) {
+    if (!j.contains(key)) continue;
+    auto v = number_field(j, "calibration", key);
+    if (!v) return tl::unexpected(source + ": " + v.error());
+    *dst = *v;
+  }
+  if (j.contains("frames")) {
+    if (!j["frames"].is_number_integer() || j["frames"].get<long long>() < 0 || j["frames"].get<long long>() > 1'000'000'000)
+      return tl::unexpected(source + ": calibration.frames must be a whole number of frames (got " + j["frames"].dump() + ")");
+    c.frames = static_cast<int>(j["frames"].get<long long>());
+  }
+  for (auto [key, dst] : {std::pair{"fingerprint_text", &c.fingerprint_text}, std::pair{"source", &c.source},
+                          std::pair{"created_utc", &c.created_utc}}) {
+    if (!j.contains(key)) continue;
+    if (!j[key].is_string()) return tl::unexpected(source + ": calibration." + key + " must be a string (got " + j[key].dump() + ")");
+    *dst = j[key].get<std::string>();
+  }
   return c;
 }
 
