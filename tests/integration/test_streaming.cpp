@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <span>
 #include <vector>
@@ -331,4 +332,39 @@ TEST(Streaming, AllZeroCaptureIsRefusedNotMeasuredEvenWithABackground) {
   auto a = analyze(d.cfg, scene, o);
   ASSERT_FALSE(a);
   EXPECT_NE(a.error().message.find("reference"), std::string::npos) << a.error().text();
+}
+
+TEST(Streaming, BrokenRawSetPartsAreErrorsNotAShorterCapture) {
+  const auto& d = sphere_dataset();
+  const auto bytes = slurp(d.dir / "capture.bin");
+  const std::size_t half = bytes.size() / 2;
+  auto make_set = [&](const std::string& tag) {
+    const fs::path dir = fresh_dir(tag);
+    write(dir / "s_Raw_0.bin", std::span(bytes).first(half));
+    return dir;
+  };
+  struct scenario {
+    std::string tag, says;
+    std::function<void(const fs::path&)> break_it;
+  };
+  const std::vector<scenario> cases = {
+      {"gap", "has a gap: s_Raw_2.bin exists but s_Raw_1.bin does not",
+       [&](const fs::path& dir) { write(dir / "s_Raw_2.bin", std::span(bytes).subspan(half)); }},
+      {"empty", "is empty (0 bytes)", [&](const fs::path& dir) { std::ofstream(dir / "s_Raw_1.bin"); }},
+      {"dangling", "a broken link", [&](const fs::path& dir) { fs::create_symlink(dir / "nowhere.bin", dir / "s_Raw_1.bin"); }},
+      {"loop", "cannot read", [&](const fs::path& dir) { fs::create_symlink(dir / "s_Raw_1.bin", dir / "s_Raw_1.bin"); }},
+  };
+  for (const auto& c : cases) {
+    const fs::path dir = make_set(c.tag);
+    c.break_it(dir);
+    auto cap = read_capture(dir / "s_Raw_0.bin");
+    ASSERT_FALSE(cap) << c.tag << ": the broken set was read as a capture";
+    EXPECT_NE(cap.error().message.find(c.says), std::string::npos) << c.tag << ": " << cap.error().text();
+  }
+  // A whole set still reads.
+  const fs::path ok = make_set("whole");
+  write(ok / "s_Raw_1.bin", std::span(bytes).subspan(half));
+  auto cap = read_capture(ok / "s_Raw_0.bin");
+  ASSERT_TRUE(cap) << cap.error().text();
+  EXPECT_EQ(cap->files.size(), 2u);
 }

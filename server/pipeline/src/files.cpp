@@ -63,11 +63,30 @@ tl::expected<std::vector<fs::path>, std::string> capture_file_set(const fs::path
   std::smatch m;
   const std::string name = path.filename().string();
   if (std::regex_match(name, m, raw_name)) {
+    // A continuation that is broken is an error, never a silently shorter capture (issue 11 #7):
+    // a dangling link, an empty file, a directory, or a gap in the numbering.
+    int last = 0;
     for (int i = 1;; ++i) {
       const fs::path next = path.parent_path() / (m[1].str() + std::to_string(i) + ".bin");
-      if (!fs::exists(next, ec)) break;
+      const auto st = fs::symlink_status(next, ec);
+      if (ec || !fs::exists(st)) break;
+      if (fs::is_symlink(st) && !fs::exists(next, ec))
+        return tl::unexpected("cannot read " + next.string() + ": a broken link (part " + std::to_string(i) + " of the capture set)");
       if (fs::is_directory(next, ec)) return tl::unexpected("cannot read " + next.string() + ": it is a directory, not a file");
+      const auto part_size = fs::file_size(next, ec);
+      if (ec) return tl::unexpected("cannot read " + next.string() + ": " + ec.message());
+      if (part_size == 0)
+        return tl::unexpected("capture part " + next.string() + " is empty (0 bytes): the set " + name + ", … would lose its data after it");
       files.push_back(next);
+      last = i;
+      if (i > 100000) break;  // a bound, whatever the folder holds
+    }
+    // A later part after the gap means one is missing.
+    for (int k = last + 2; k <= last + 16; ++k) {
+      const fs::path later = path.parent_path() / (m[1].str() + std::to_string(k) + ".bin");
+      if (fs::exists(fs::symlink_status(later, ec)))
+        return tl::unexpected("the capture set " + name + " has a gap: " + later.filename().string() + " exists but " +
+                              m[1].str() + std::to_string(last + 1) + ".bin does not");
     }
   }
   return files;
