@@ -284,3 +284,25 @@ TEST(Cli, OpenAiEmbedderWithoutAModelUsesTheServedOne) {
   fake.set_models({});
   expect_one_clear_line(run_cli("kb list" + kb), "lists no model");
 }
+
+// Options that used to be silently ignored or coerced (issue 11 #9): each is now a usage error
+// naming the option, before anything is read or written.
+TEST(Cli, NanZeroEmptyAndOrphanOptionsAreUsageErrors) {
+  const std::string any_capture = (workdir() / "nan-options.bin").string();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"simulate --preset paper --out " + (workdir() / "sim0").string() + " --frames 0", "--frames"},
+      {"simulate --preset paper --out " + (workdir() / "simnan").string() + " --noise-std nan", "--noise-std: must be a finite number"},
+      {"kb search --fresnel nan glass", "--fresnel: must be a finite number"},
+      {"analyze " + any_capture + " --cfg " + paper_cfg + " --target-angle-deg 5", "--target-angle-deg requires --target-range-m"},
+      {"analyze " + any_capture + " --cfg " + paper_cfg + " --target-range-m nan", "--target-range-m: must be a finite number"},
+      {"analyze " + any_capture + " --cfg " + paper_cfg + " --max-angle-deg nan", "--max-angle-deg: must be a finite number"},
+      {"analyze " + any_capture + " --cfg " + paper_cfg + " --geometry ''", "--geometry: must not be empty"},
+      {"kb list --kb ''", "--kb: must not be empty"},
+  };
+  for (const auto& [args, says] : cases) {
+    SCOPED_TRACE(args);
+    expect_one_clear_line(run_cli(args), says);
+  }
+  EXPECT_FALSE(fs::exists(workdir() / "sim0"));
+  EXPECT_FALSE(fs::exists(workdir() / "simnan"));
+}

@@ -15,7 +15,7 @@ using pipeline::error_kind;
 void add_analyze_options(CLI::App* cmd, analyze_cli& o) {
   add_capture_options(cmd, o.capture);
   cmd->add_option("--calibration", o.calibration, "calibration JSON from `llmaterial calibrate` (needed for sigma, rho, Gamma_f, eps_r)");
-  cmd->add_option("--geometry", o.geometry, "shape hint: inline JSON or a file, e.g. {\"shape\":\"cylinder\",\"radius_m\":0.035,\"height_m\":0.2}");
+  cmd->add_option("--geometry", o.geometry, "shape hint: inline JSON or a file, e.g. {\"shape\":\"cylinder\",\"radius_m\":0.035,\"height_m\":0.2}")->check(non_empty());
   cmd->add_option("--reference", o.reference, "capture of a metal object of the same shape at about the same range");
 }
 

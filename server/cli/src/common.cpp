@@ -2,6 +2,9 @@
 // knowledge-base options.
 #include <CLI/CLI.hpp>
 
+#include <cmath>
+#include <cstdlib>
+
 #include <cstdlib>
 #include <iomanip>
 #include <iostream>
@@ -35,6 +38,27 @@ int exit_code(error_kind kind) noexcept {
 
 int fail_with(const pipeline::error& e) { return fail_line(e.text(), exit_code(e.kind)); }
 
+CLI::Validator finite_number(double lo, double hi) {
+  std::ostringstream desc;
+  desc << "FINITE in [" << lo << ", " << hi << "]";
+  return CLI::Validator(
+      [lo, hi](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (text.empty() || !end || *end != '\0' || !std::isfinite(v) || v < lo || v > hi) {
+          std::ostringstream os;
+          os << "must be a finite number in [" << lo << ", " << hi << "] (got '" << text.substr(0, 40) << "')";
+          return os.str();
+        }
+        return {};
+      },
+      desc.str());
+}
+
+CLI::Validator non_empty() {
+  return CLI::Validator([](std::string& text) -> std::string { return text.empty() ? "must not be empty" : ""; }, "NONEMPTY");
+}
+
 std::string fmt(double v, int prec) {
   std::ostringstream os;
   os << std::setprecision(prec) << v;
@@ -50,11 +74,11 @@ void add_capture_options(CLI::App* cmd, capture_cli& o, bool with_capture_arg) {
       ->check(CLI::IsMember({"raw", "delaned", "auto"}));
   cmd->add_option("--iq", o.iq, "I/Q order (default from adcbufCfg SampleSwap)")->check(CLI::IsMember({"i-first", "q-first"}));
   cmd->add_option("--lanes", o.lanes, "LVDS lanes: 2 (xWR16xx/18xx/68xx) or 4 (xWR12xx/14xx)")->check(CLI::IsMember({2, 4}));
-  cmd->add_option("--target-range-m", o.hint_range_m, "look for the target near this range (m)");
-  cmd->add_option("--target-angle-deg", o.hint_angle_deg, "... and this azimuth (deg, positive toward +x)");
-  cmd->add_option("--min-range-m", o.min_range_m, "search window: nearest range (m)")->capture_default_str();
-  cmd->add_option("--max-range-m", o.max_range_m, "search window: farthest range (m)")->capture_default_str();
-  cmd->add_option("--max-angle-deg", o.max_angle_deg, "search window: |azimuth| limit (deg)")->capture_default_str();
+  auto* range = cmd->add_option("--target-range-m", o.hint_range_m, "look for the target near this range (m)")->check(finite_number(1e-3, 1000));
+  cmd->add_option("--target-angle-deg", o.hint_angle_deg, "... and this azimuth (deg, positive toward +x)")->check(finite_number(-90, 90))->needs(range);
+  cmd->add_option("--min-range-m", o.min_range_m, "search window: nearest range (m)")->capture_default_str()->check(finite_number(0, 1000));
+  cmd->add_option("--max-range-m", o.max_range_m, "search window: farthest range (m)")->capture_default_str()->check(finite_number(0, 1000));
+  cmd->add_option("--max-angle-deg", o.max_angle_deg, "search window: |azimuth| limit (deg)")->capture_default_str()->check(finite_number(0.1, 90));
   cmd->add_option("--doa", o.doa, "angle estimator: capon or bartlett")->check(CLI::IsMember({"capon", "bartlett"}))->capture_default_str();
 }
 
@@ -170,7 +194,7 @@ tl::expected<void, std::string> load_llm_config(llm_cli& o) {
 }
 
 void add_kb_options(CLI::App* cmd, kb_cli& o) {
-  cmd->add_option("--kb", o.db, "knowledge-base SQLite file (default $LLMATERIAL_KB or ~/.local/share/llmaterial/kb.sqlite)");
+  cmd->add_option("--kb", o.db, "knowledge-base SQLite file (default $LLMATERIAL_KB or ~/.local/share/llmaterial/kb.sqlite)")->check(non_empty());
   cmd->add_option("--embedder", o.embedder, "builtin (default, no download), ollama or openai")
       ->check(CLI::IsMember({"builtin", "ollama", "openai"}));
   cmd->add_option("--embed-model", o.embed_model, "embedding model for ollama/openai embedders (e.g. nomic-embed-text)");

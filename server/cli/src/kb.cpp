@@ -38,7 +38,7 @@ std::vector<CLI::App*> add_kb_commands(CLI::App* kb, kb_command_cli& o) {
   auto* search = kb->add_subcommand("search", "hybrid (BM25 + vector, + fact index with --fresnel) search");
   search->add_option("QUERY", o.query, "search text")->required();
   search->add_option("--fresnel", o.fresnel, "a measured Fresnel coefficient: also rank chunks whose stated facts predict it")
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(CLI::Range(0.0, 1.0))->check(finite_number(0, 1));
   search->add_option("--fresnel-sigma", o.fresnel_sigma, "its 1-sigma uncertainty")->capture_default_str()->check(CLI::Range(1e-4, 1.0));
   auto* reindex = kb->add_subcommand("reindex", "re-embed every chunk with the current embedder");
   for (auto* c : {add, list, remove, search, reindex}) {

@@ -23,7 +23,7 @@ void add_serve_options(CLI::App* cmd, serve_cli& o) {
   cmd->add_option("--config", o.config, "daemon config JSON (see config/llmaterial.json and docs/configuration.md)");
   cmd->add_option("--host", o.host, "address to bind (default 127.0.0.1; any other needs --token-file)");
   cmd->add_option("--port", o.port, "port (default 8750; 0 = any free port)")->check(CLI::Range(0, 65535));
-  cmd->add_option("--kb", o.kb, "knowledge-base SQLite file (default DATA_DIR/kb.sqlite)");
+  cmd->add_option("--kb", o.kb, "knowledge-base SQLite file (default DATA_DIR/kb.sqlite)")->check(non_empty());
   cmd->add_option("--data-dir", o.data_dir, "history, calibrations and demo data (default ~/.local/share/llmaterial)");
   cmd->add_option("--token-file", o.token_file, "file holding the API token (required off loopback)");
   cmd->add_option("--workers", o.workers, "DSP worker threads (default: one per core)")->check(CLI::Range(1, 256));

@@ -41,9 +41,9 @@ void add_simulate_options(CLI::App* cmd, simulate_cli& o) {
   cmd->add_option("--out", o.out, "output directory")->required();
   cmd->add_option("--layout", o.layout, "byte layout of the written captures")->check(CLI::IsMember({"raw", "delaned"}))->capture_default_str();
   cmd->add_option("--iq", o.iq, "I/Q order (default: the config's adcbufCfg SampleSwap)")->check(CLI::IsMember({"i-first", "q-first"}));
-  cmd->add_option("--frames", o.frames, "frames per capture (default: the scene's)");
+  cmd->add_option("--frames", o.frames, "frames per capture (default: the scene's)")->check(CLI::Range(1, 100000));
   cmd->add_option("--seed", o.seed, "random seed (default: the scene's)");
-  cmd->add_option("--noise-std", o.noise_std, "thermal noise std of I and Q in ADC counts (default: the scene's)");
+  cmd->add_option("--noise-std", o.noise_std, "thermal noise std of I and Q in ADC counts (default: the scene's)")->check(finite_number(0, 1e6));
   cmd->add_flag("--per-object", o.per_object, "one capture per object under objects/<name>/ (default for presets)");
   cmd->add_flag("--no-background", o.no_background, "do not write background.bin");
   cmd->add_flag("--no-calibration", o.no_calibration, "do not write calibration/sphere.bin");

@@ -14,6 +14,7 @@
 
 namespace CLI {
 class App;
+class Validator;
 }
 
 namespace llmaterial::cli {
@@ -85,6 +86,10 @@ struct eval_cli {
   kb_cli kb;
 };
 
+/// An option value that must be a finite number in [lo, hi] (CLI11's Range lets NaN through).
+CLI::Validator finite_number(double lo, double hi);
+/// An option value that must not be the empty string (`--kb ""`, `--geometry ""`).
+CLI::Validator non_empty();
 /// Prints "llmaterial: error: <message>" (one line on stderr) and returns `code`.
 int fail_line(const std::string& message, int code = 2);
 /// The exit code of an error kind: 1 internal, 3 no_target, 4 device (the radar or the
