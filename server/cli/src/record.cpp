@@ -14,7 +14,6 @@
 
 #include "llmaterial/cli/commands.hpp"
 #include "llmaterial/ingest/live_source.hpp"
-#include "llmaterial/ingest/radar_cli.hpp"
 #include "llmaterial/pipeline/files.hpp"
 
 namespace llmaterial::cli {
@@ -80,20 +79,7 @@ int run_record(const record_cli& o) {
   so.frame_bytes = frame_bytes;
   so.packets.delay_us = o.packet_delay_us;
   so.stop_grace = std::chrono::milliseconds(o.stop_grace_ms);
-  std::shared_ptr<std::optional<ingest::radar_cli>> cli;
-  if (!o.serial_port.empty()) {
-    cli = std::make_shared<std::optional<ingest::radar_cli>>();
-    ingest::radar_cli_options ro;
-    ro.device = o.serial_port;
-    so.radar.configure = [cli, ro, text = *cfg_text, name = o.cfg]() -> pipeline::result<void> {
-      auto c = ingest::radar_cli::open(ro);
-      if (!c) return tl::unexpected(c.error());
-      *cli = std::move(*c);
-      return (*cli)->send_config(text, name);
-    };
-    so.radar.start = [cli]() -> pipeline::result<void> { return (*cli)->sensor_start(); };
-    so.radar.stop = [cli]() -> pipeline::result<void> { return *cli ? (*cli)->sensor_stop() : pipeline::result<void>{}; };
-  }
+  if (!o.serial_port.empty()) so.radar = ingest::serial_radar_hooks(o.serial_port, *cfg_text, o.cfg);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   auto src = ingest::start_dca1000_source(std::move(so), on_frame);

@@ -14,7 +14,6 @@
 
 #include "daemon_internal.hpp"
 #include "llmaterial/ingest/live_source.hpp"
-#include "llmaterial/ingest/radar_cli.hpp"
 #include "llmaterial/pipeline/contract_json.hpp"
 #include "llmaterial/pipeline/files.hpp"
 #include "llmaterial/pipeline/frame_analyzer.hpp"
@@ -668,28 +667,8 @@ void source_registry::handle(http_in& in, const reply_fn& reply) {
           if (body.contains("serial_port")) {
             if (!body["serial_port"].is_string() || body["serial_port"].get<std::string>().empty())
               return reply(error_reply({error_kind::invalid_argument, "serial_port must be the radar's CLI port, e.g. /dev/ttyACM0", "field 'serial_port'"}));
-            // The radar's CLI, opened on the source's thread when it configures: the cfg without
-            // comments and without sensorStart, which comes after RECORD_START.
-            auto cli = std::make_shared<std::optional<ingest::radar_cli>>();
-            ingest::radar_cli_options ro;
-            ro.device = body["serial_port"].get<std::string>();
-            const std::string text = e->cfg_text, name = e->cfg_name;
-            o.radar.configure = [cli, ro, text, name]() -> pipeline::result<void> {
-              auto c = ingest::radar_cli::open(ro);
-              if (!c) return tl::unexpected(c.error());
-              *cli = std::move(*c);
-              return (*cli)->send_config(text, name);
-            };
-            o.radar.start = [cli]() -> pipeline::result<void> {
-              if (!*cli) return pipeline::fail(error_kind::internal, "the radar CLI is not open");
-              return (*cli)->sensor_start();
-            };
-            o.radar.stop = [cli]() -> pipeline::result<void> {
-              if (!*cli) return {};
-              auto r = (*cli)->sensor_stop();
-              (*cli)->close();
-              return r;
-            };
+            // The radar's CLI, opened on the source's thread when it configures.
+            o.radar = ingest::serial_radar_hooks(body["serial_port"].get<std::string>(), e->cfg_text, e->cfg_name);
           }
           o.address = {*dca_ip, *host_ip, *cport, *dport};
           o.packets.delay_us = *delay;

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "llmaterial/dsp/capture.hpp"
+#include "llmaterial/ingest/radar_cli.hpp"
 #include "llmaterial/pipeline/capture_source.hpp"
 #include "llmaterial/pipeline/files.hpp"
 
@@ -294,6 +295,30 @@ bool is_continuation(const fs::path& p) {
 }
 
 }  // namespace
+
+radar_hooks serial_radar_hooks(const std::string& device, std::string cfg_text, std::string cfg_name) {
+  auto cli = std::make_shared<std::optional<radar_cli>>();
+  radar_cli_options ro;
+  ro.device = device;
+  radar_hooks h;
+  h.configure = [cli, ro, text = std::move(cfg_text), name = std::move(cfg_name)]() -> pipeline::result<void> {
+    auto c = radar_cli::open(ro);
+    if (!c) return tl::unexpected(c.error());
+    *cli = std::move(*c);
+    return (*cli)->send_config(text, name);
+  };
+  h.start = [cli]() -> pipeline::result<void> {
+    if (!*cli) return pipeline::fail(error_kind::internal, "the radar CLI is not open");
+    return (*cli)->sensor_start();
+  };
+  h.stop = [cli]() -> pipeline::result<void> {
+    if (!*cli) return {};
+    auto r = (*cli)->sensor_stop();
+    (*cli)->close();
+    return r;
+  };
+  return h;
+}
 
 std::unique_ptr<live_source> start_dca1000_source(dca1000_source_options options, frame_callback on_frame,
                                                   state_callback on_state) {

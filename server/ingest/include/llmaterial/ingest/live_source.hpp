@@ -66,6 +66,11 @@ struct radar_hooks {
   std::function<pipeline::result<void>()> stop;
 };
 
+/// The hooks for a radar on its serial CLI (`device`, e.g. /dev/ttyACM0): configure opens the
+/// port and sends `cfg_text` (radar_cli::send_config: no comments, no sensorStart), start sends
+/// sensorStart, stop sends sensorStop and closes the port. Used by sources and `llmaterial record`.
+radar_hooks serial_radar_hooks(const std::string& device, std::string cfg_text, std::string cfg_name);
+
 struct dca1000_source_options {
   dca1000_address address;
   std::size_t frame_bytes = 0;  ///< radar_config::derived.bytes_per_frame
